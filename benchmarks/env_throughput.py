@@ -1,0 +1,88 @@
+"""Env-steps/s of the MJX env vs number of envs, per terrain type, with the height scan and auto-reset included.
+
+Every configuration steps `unroll` times under one jit (`lax.scan`) with uniform random actions, after a
+warm-up; the median of `repeats` timed calls is reported. The terrain type is data, not a static argument, so
+all types at one env count share one compilation. `--baseline` adds MuJoCo Playground's
+Go1JoystickRoughTerrain (impl="jax") in the same process, on the same device.
+
+`--no-regen` also times the env with terrain regeneration replaced by a constant map: the gap is the cost of
+giving every episode a fresh per-env map (a shared tiled map, legged_gym's design, costs at least this much).
+
+Usage:
+  python benchmarks/env_throughput.py --num-envs 1024 8192 16384 --baseline --no-regen   # GPU
+  python benchmarks/env_throughput.py --num-envs 16 64 --unroll 20                       # CPU
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+import envs  # noqa: E402
+from _timing import env_steps_per_second  # noqa: E402
+from envs import go1_env  # noqa: E402
+from envs.terrain import TERRAIN_NAMES  # noqa: E402
+
+
+def time_env(env: envs.Go1Env, n: int, unroll: int, types: list[str], label: str) -> list[dict]:
+    """Rows for the terrain mix and for each single type at `n` envs (one compilation for all)."""
+    rows = []
+    step = jax.vmap(env.step)
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    reset_to = jax.jit(jax.vmap(env.reset_to))
+    mix = jax.jit(jax.vmap(env.reset))(keys)
+    runs = [("mix", mix)] + [
+        (name, reset_to(keys, jnp.full(n, TERRAIN_NAMES.index(name), jnp.int32), jnp.full(n, 5, jnp.int32)))
+        for name in types
+    ]
+    compile_s = None
+    for name, state in runs:
+        sps, c = env_steps_per_second(step, state, n, env.action_size, unroll=unroll)
+        compile_s = c if compile_s is None else compile_s
+        row = {"system": label, "terrain": name, "num_envs": n, "env_steps_per_s": round(sps),
+               "compile_s": round(compile_s, 1), "device": jax.devices()[0].device_kind}
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--num-envs", type=int, nargs="+", default=[16, 64])
+    parser.add_argument("--unroll", type=int, default=100)
+    parser.add_argument("--types", nargs="*", default=list(TERRAIN_NAMES), help="single types to time")
+    parser.add_argument("--types-at", type=int, default=None, help="time single types only at this env count")
+    parser.add_argument("--baseline", action="store_true", help="also time Playground Go1JoystickRoughTerrain")
+    parser.add_argument("--no-regen", action="store_true", help="also time with terrain regeneration removed")
+    parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
+    args = parser.parse_args()
+
+    env = envs.Go1Env(envs.rough())
+    types_at = args.types_at or max(args.num_envs)
+    rows = []
+    for n in args.num_envs:
+        rows += time_env(env, n, args.unroll, args.types if n == types_at else [], "lbc-quadruped (per-env maps)")
+    if args.no_regen:
+        generate = go1_env.terrain_lib.generate
+        go1_env.terrain_lib.generate = lambda cfg, key, t, lv: jnp.zeros((cfg.cells, cfg.cells))
+        rows += time_env(envs.Go1Env(envs.rough()), types_at, args.unroll, [], "lbc-quadruped (no map regeneration)")
+        go1_env.terrain_lib.generate = generate
+    if args.baseline:
+        import playground_env_throughput
+
+        rows += playground_env_throughput.measure([types_at], args.unroll)
+    if args.out:
+        args.out.write_text(json.dumps(rows, indent=1))
+    print("\n| system | terrain | envs | env-steps/s | compile [s] |\n|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['system']} | {r.get('terrain', 'rough')} | {r['num_envs']} | {r['env_steps_per_s']:,} | {r['compile_s']} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+"""Velocity commands: sampled per episode, resampled every `resample_s`, optionally steered to a heading."""
+
+from __future__ import annotations
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+from envs.config import CommandConfig
+
+
+@flax.struct.dataclass
+class Command:
+    """What the robot is asked to do; `value` is what it observes."""
+
+    value: jax.Array  # [3] vx [m/s], vy [m/s], yaw rate [rad/s]
+    heading: jax.Array  # target yaw [rad] (used when heading_mode)
+    heading_mode: jax.Array  # bool: yaw rate follows the heading error
+
+
+def sample(cfg: CommandConfig, key: jax.Array) -> Command:
+    """Uniform vx, vy, yaw rate in the configured ranges; small planar commands become 'stand still'."""
+    k = jax.random.split(key, 5)
+    vx = jax.random.uniform(k[0], (), minval=cfg.lin_vel_x[0], maxval=cfg.lin_vel_x[1])
+    vy = jax.random.uniform(k[1], (), minval=cfg.lin_vel_y[0], maxval=cfg.lin_vel_y[1])
+    wz = jax.random.uniform(k[2], (), minval=cfg.yaw_rate[0], maxval=cfg.yaw_rate[1])
+    planar = jnp.stack([vx, vy])
+    planar = jnp.where(jnp.linalg.norm(planar) < cfg.zero_below, 0.0, planar)
+    return Command(
+        value=jnp.concatenate([planar, wz[None]]),
+        heading=jax.random.uniform(k[3], (), minval=-jnp.pi, maxval=jnp.pi),
+        heading_mode=jax.random.bernoulli(k[4], cfg.heading_prob),
+    )
+
+
+def steer(cfg: CommandConfig, cmd: Command, yaw: jax.Array) -> Command:
+    """In heading mode, set the yaw-rate command to 0.5 * (heading - yaw), wrapped and clipped (legged_gym)."""
+    err = jnp.arctan2(jnp.sin(cmd.heading - yaw), jnp.cos(cmd.heading - yaw))
+    wz = jnp.clip(0.5 * err, cfg.yaw_rate[0], cfg.yaw_rate[1])
+    return cmd.replace(value=cmd.value.at[2].set(jnp.where(cmd.heading_mode, wz, cmd.value[2])))

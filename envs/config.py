@@ -1,0 +1,266 @@
+"""Env configuration: frozen dataclasses with a docstring (and unit) on every field.
+
+Variants are functions returning instances (`rough()`, `flat()`, `smoke()`), never subclasses.
+`validate(cfg)` checks every user-settable value once, before anything is compiled, and names the fix.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from envs.robot import PhysicsConfig
+from envs.terrain import TERRAIN_NAMES, TerrainConfig
+
+
+@dataclass(frozen=True)
+class CommandConfig:
+    """Velocity commands, sampled per episode and resampled during it (legged_gym's ranges, Go1-sized)."""
+
+    lin_vel_x: tuple[float, float] = (-0.5, 1.0)
+    """Forward velocity command range [m/s], base frame."""
+    lin_vel_y: tuple[float, float] = (-0.5, 0.5)
+    """Lateral velocity command range [m/s], base frame."""
+    yaw_rate: tuple[float, float] = (-1.0, 1.0)
+    """Yaw-rate command range [rad/s] (also the clip of heading-mode yaw rates)."""
+    heading_prob: float = 0.8
+    """Probability that an episode uses a heading target (yaw rate = 0.5 * heading error, clipped) instead of
+    a constant yaw rate; headings keep paths straight, so the robot crosses its terrain (legged_gym default)."""
+    zero_below: float = 0.1
+    """Planar commands with a norm below this are set to zero (stand still) [m/s]."""
+    resample_s: float = 10.0
+    """Commands are resampled every this many seconds [s]."""
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    """Uniform sensor noise U(-s, s) * level on the proprioceptive observation (legged_gym's scales)."""
+
+    level: float = 1.0
+    """Global multiplier; 0 turns noise off."""
+    gravity: float = 0.05
+    """Projected gravity noise [unit vector]."""
+    gyro: float = 0.2
+    """Base angular velocity noise [rad/s]."""
+    joint_pos: float = 0.01
+    """Joint position noise [rad]."""
+    joint_vel: float = 1.5
+    """Joint velocity noise [rad/s]."""
+
+
+@dataclass(frozen=True)
+class RandomizationConfig:
+    """Per-episode domain randomization; every sampled value is also in the privileged observation."""
+
+    enabled: bool = True
+    """False gives every episode the nominal robot and friction 1.0."""
+    friction: tuple[float, float] = (0.4, 1.2)
+    """Foot-terrain friction coefficient ~ U(lo, hi)."""
+    added_mass: tuple[float, float] = (-1.0, 2.0)
+    """Mass added to the trunk ~ U(lo, hi) [kg] (nominal robot 12.74 kg)."""
+    com_offset: float = 0.03
+    """Trunk centre-of-mass shift, each axis ~ U(-c, c) [m]."""
+    motor_strength: tuple[float, float] = (0.9, 1.1)
+    """Scale on the servo gains and torque limits ~ U(lo, hi)."""
+    kp_scale: tuple[float, float] = (0.9, 1.1)
+    """Scale on the PD stiffness ~ U(lo, hi)."""
+    kd_scale: tuple[float, float] = (0.8, 1.2)
+    """Scale on the PD damping ~ U(lo, hi)."""
+    joint_offset: float = 0.03
+    """Encoder calibration error per joint ~ U(-j, j) [rad]: measured = true + offset, and the servo tracks
+    the target in measured coordinates."""
+    push_interval_s: tuple[float, float] = (5.0, 10.0)
+    """Time between random pushes on the trunk ~ U(lo, hi) [s]."""
+    push_duration_s: float = 0.2
+    """Duration of each push [s]."""
+    push_force: float = 40.0
+    """Horizontal push force magnitude ~ U(0, f) [N], random direction (40 N for 0.2 s changes the trunk's
+    velocity by about 0.6 m/s)."""
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward scales by term name (envs/rewards.py); the per-step sum is multiplied by ctrl_dt."""
+
+    scales: dict[str, float] = field(
+        default_factory=lambda: {
+            "tracking_lin_vel": 1.0,
+            "tracking_ang_vel": 0.5,
+            "lin_vel_z": -2.0,
+            "ang_vel_xy": -0.05,
+            "orientation": -0.2,
+            "torques": -1e-4,
+            "dof_acc": -2.5e-7,
+            "action_rate": -0.01,
+            "feet_air_time": 1.0,
+            "collision": -1.0,
+            "dof_pos_limits": -10.0,
+            "stand_still": -0.5,
+        }
+    )
+    """Scale of each term; a term with scale 0 is not computed. An unknown name is an error."""
+    tracking_sigma: float = 0.25
+    """Width of the exp(-err^2 / sigma) velocity-tracking kernels [(m/s)^2]."""
+    air_time_target: float = 0.5
+    """feet_air_time rewards swings longer than this [s] (legged_gym)."""
+    soft_joint_limit: float = 0.9
+    """dof_pos_limits penalizes positions beyond this fraction of the joint range."""
+    only_positive: bool = True
+    """Clip the per-step total at 0 (legged_gym): early falls are not a way out of penalties."""
+
+
+@dataclass(frozen=True)
+class CurriculumConfig:
+    """Per-env terrain level updates at the end of each episode (legged_gym's rule)."""
+
+    enabled: bool = True
+    """False keeps every env at its initial level."""
+    promote_distance: float = 3.0
+    """Move up a level after walking this far from the start [m] (reaching the map's edge zone)."""
+    demote_fraction: float = 0.5
+    """Move down after covering less than this fraction of the commanded distance (capped at
+    promote_distance)."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the env; saved with every checkpoint."""
+
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    ctrl_dt: float = 0.02
+    """Control period [s] (50 Hz); physics substeps = ctrl_dt / physics.timestep."""
+    episode_s: float = 20.0
+    """Time limit [s]; reaching it is a truncation (bootstrapped), not a failure."""
+    action_scale: float = 0.25
+    """Joint target = default pose + action_scale * action [rad per unit action]."""
+    action_clip: float = 4.0
+    """Actions are clipped to [-clip, clip] before scaling."""
+    edge_margin: float = 0.6
+    """The episode is truncated (as progress, not a fall) when the base comes this close to the map's edge [m]."""
+    fall_tilt_cos: float = 0.3
+    """Fall when the trunk's up axis has a world-z component below this (about 73 degrees of tilt)."""
+    shank_fall_depth: float = 0.03
+    """Fall when a knee or shank point is this far below the terrain [m] (legs do not collide physically)."""
+    height_scan_x: tuple[float, float, int] = (-0.8, 0.8, 17)
+    """Height-scan grid along the base's heading: start, stop [m], count (legged_gym: 17 points)."""
+    height_scan_y: tuple[float, float, int] = (-0.5, 0.5, 11)
+    """Height-scan grid across the heading: start, stop [m], count (legged_gym: 11 points)."""
+    nominal_height: float = 0.30
+    """Scan values are base height above terrain minus this [m], clipped to [-1, 1]."""
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control step."""
+        return int(round(self.ctrl_dt / self.physics.timestep))
+
+    @property
+    def episode_steps(self) -> int:
+        """Control steps per episode."""
+        return int(round(self.episode_s / self.ctrl_dt))
+
+
+def rough() -> EnvConfig:
+    """The default: all terrain types, curriculum, randomization, noise and pushes."""
+    return EnvConfig()
+
+
+def flat() -> EnvConfig:
+    """Flat ground only, no curriculum (a quick sanity task)."""
+    terrain = dataclasses.replace(TerrainConfig(), proportions=(1.0, 0, 0, 0, 0, 0, 0), max_init_level=0)
+    return dataclasses.replace(
+        EnvConfig(), terrain=terrain, curriculum=dataclasses.replace(CurriculumConfig(), enabled=False)
+    )
+
+
+def smoke() -> EnvConfig:
+    """A small map for CPU tests: 3 m x 3 m at 0.1 m cells, short episodes."""
+    terrain = dataclasses.replace(TerrainConfig(), size=3.0, cell=0.1, platform=0.8)
+    curriculum = dataclasses.replace(CurriculumConfig(), promote_distance=0.8)
+    return dataclasses.replace(EnvConfig(), terrain=terrain, curriculum=curriculum, episode_s=2.0, edge_margin=0.4)
+
+
+class ConfigError(ValueError):
+    """A config value a user set is invalid; the message names the field and a valid value."""
+
+
+def _check(ok: bool, field_name: str, message: str) -> None:
+    if not ok:
+        raise ConfigError(f"{field_name}: {message}")
+
+
+def _check_range(value: tuple[float, float], field_name: str) -> None:
+    _check(len(value) == 2 and value[0] <= value[1], field_name, f"expected (lo, hi) with lo <= hi, got {value}")
+
+
+def validate(cfg: EnvConfig) -> EnvConfig:
+    """Raise ConfigError naming the first invalid field; return cfg unchanged otherwise."""
+    from envs.rewards import REWARD_TERMS
+
+    p, t = cfg.physics, cfg.terrain
+    _check(p.timestep > 0, "physics.timestep", f"must be > 0 (e.g. 0.004), got {p.timestep}")
+    _check(p.iterations >= 1, "physics.iterations", f"must be >= 1 (e.g. 4), got {p.iterations}")
+    _check(p.ls_iterations >= 1, "physics.ls_iterations", f"must be >= 1 (e.g. 6), got {p.ls_iterations}")
+    _check(cfg.ctrl_dt > 0, "ctrl_dt", f"must be > 0 (e.g. 0.02), got {cfg.ctrl_dt}")
+    ratio = cfg.ctrl_dt / p.timestep
+    _check(
+        abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1,
+        "ctrl_dt",
+        f"must be a whole multiple of physics.timestep={p.timestep} (e.g. {5 * p.timestep:g}), got {cfg.ctrl_dt}",
+    )
+    _check(cfg.episode_s >= cfg.ctrl_dt, "episode_s", f"must be >= ctrl_dt (e.g. 20.0), got {cfg.episode_s}")
+    _check(cfg.action_scale > 0, "action_scale", f"must be > 0 (e.g. 0.25), got {cfg.action_scale}")
+    _check(cfg.action_clip > 0, "action_clip", f"must be > 0 (e.g. 4.0), got {cfg.action_clip}")
+    _check(t.cell > 0, "terrain.cell", f"must be > 0 (e.g. 0.05), got {t.cell}")
+    _check(t.size >= 2.0, "terrain.size", f"must be >= 2 m so the robot fits (e.g. 8.0), got {t.size}")
+    _check(
+        abs(t.size / t.cell - round(t.size / t.cell)) < 1e-6,
+        "terrain.cell",
+        f"must divide terrain.size={t.size} (e.g. 0.05), got {t.cell}",
+    )
+    _check(0 < t.platform < t.size, "terrain.platform", f"must be in (0, size) (e.g. 1.0), got {t.platform}")
+    _check(t.num_levels >= 2, "terrain.num_levels", f"must be >= 2 (e.g. 10), got {t.num_levels}")
+    _check(
+        0 <= t.max_init_level < t.num_levels,
+        "terrain.max_init_level",
+        f"must be in [0, num_levels) (e.g. 4), got {t.max_init_level}",
+    )
+    _check(
+        len(t.proportions) == len(TERRAIN_NAMES) and min(t.proportions) >= 0 and sum(t.proportions) > 0,
+        "terrain.proportions",
+        f"need {len(TERRAIN_NAMES)} non-negative shares for {TERRAIN_NAMES}, got {t.proportions}",
+    )
+    _check(
+        cfg.edge_margin < 0.5 * t.size - 0.5 * t.platform,
+        "edge_margin",
+        f"must leave room to walk: < {0.5 * t.size - 0.5 * t.platform:g} m on this map, got {cfg.edge_margin}",
+    )
+    c = cfg.commands
+    for name in ("lin_vel_x", "lin_vel_y", "yaw_rate"):
+        _check_range(getattr(c, name), f"commands.{name}")
+    _check(0.0 <= c.heading_prob <= 1.0, "commands.heading_prob", f"must be in [0, 1], got {c.heading_prob}")
+    _check(c.resample_s > 0, "commands.resample_s", f"must be > 0 (e.g. 10.0), got {c.resample_s}")
+    r = cfg.randomization
+    for name in ("friction", "added_mass", "motor_strength", "kp_scale", "kd_scale", "push_interval_s"):
+        _check_range(getattr(r, name), f"randomization.{name}")
+    _check(r.friction[0] > 0, "randomization.friction", f"must be > 0 (e.g. (0.4, 1.2)), got {r.friction}")
+    _check(r.push_interval_s[0] > 0, "randomization.push_interval_s", f"must be > 0, got {r.push_interval_s}")
+    unknown = sorted(set(cfg.rewards.scales) - set(REWARD_TERMS))
+    _check(
+        not unknown,
+        "rewards.scales",
+        f"unknown term(s) {unknown}; known terms: {sorted(REWARD_TERMS)}",
+    )
+    _check(cfg.rewards.tracking_sigma > 0, "rewards.tracking_sigma", "must be > 0 (e.g. 0.25)")
+    _check(cfg.noise.level >= 0, "noise.level", f"must be >= 0 (e.g. 1.0), got {cfg.noise.level}")
+    _check(
+        cfg.curriculum.promote_distance < 0.5 * t.size,
+        "curriculum.promote_distance",
+        f"must be reachable on the map: < {0.5 * t.size:g} m, got {cfg.curriculum.promote_distance}",
+    )
+    return cfg

@@ -1,0 +1,50 @@
+"""Terrain curriculum: each env's level moves up after it walks far and down after it falls short.
+
+The rule is legged_gym's (`_update_terrain_curriculum`), measured on our maps:
+  up   if the distance walked from the start >= promote_distance,
+  down if distance < demote_fraction * min(mean commanded speed * episode length, promote_distance),
+  and an env promoted past the top level restarts at a random level, so the top stays populated without
+  emptying the rest. The level lives in the env state (`info["terrain_level"]`) and is reported as metrics.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs.config import CurriculumConfig
+from envs.terrain import TERRAIN_NAMES
+
+
+def next_level(
+    cfg: CurriculumConfig,
+    key: jax.Array,
+    level: jax.Array,
+    num_levels: int,
+    distance: jax.Array,
+    mean_cmd_speed: jax.Array,
+    episode_s: float,
+) -> jax.Array:
+    """The level for the next episode of one env (int32 scalar)."""
+    if not cfg.enabled:
+        return level
+    required = cfg.demote_fraction * jnp.minimum(mean_cmd_speed * episode_s, cfg.promote_distance)
+    up = distance >= cfg.promote_distance
+    down = (distance < required) & ~up
+    new = level + up.astype(jnp.int32) - down.astype(jnp.int32)
+    restart = jax.random.randint(key, (), 0, num_levels)
+    new = jnp.where(new >= num_levels, restart, new)
+    return jnp.clip(new, 0, num_levels - 1).astype(jnp.int32)
+
+
+def summary(terrain_type: jax.Array, level: jax.Array, num_levels: int) -> dict[str, float]:
+    """Mean level, and the share of envs at the top level, per terrain type over a batch (host-side, for logs)."""
+    t, lv = np.asarray(terrain_type), np.asarray(level, np.float64)
+    out = {"curriculum/mean_level": float(lv.mean())}
+    for i, name in enumerate(TERRAIN_NAMES):
+        sel = t == i
+        if sel.any():
+            out[f"curriculum/{name}"] = float(lv[sel].mean())
+            out[f"curriculum/{name}_at_top"] = float((lv[sel] == num_levels - 1).mean())
+    return out

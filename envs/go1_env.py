@@ -1,0 +1,365 @@
+"""The MJX environment: a Go1-class robot on its own procedural terrain map, one pure function per env.
+
+`Go1Env.reset(key)` and `Go1Env.step(state, action)` act on one env and are meant to be `jax.vmap`-ed (and
+jitted) by the caller, as brax's `Env` interface expects. `step` auto-resets: when an episode ends, the returned
+state already holds the next episode (new terrain map at the curriculum's new level, new randomization, new
+command), while `info["terminal_obs"]` keeps the last observation of the old one and `info["truncation"]`
+says whether it ended by a time/edge limit (bootstrap) rather than a fall.
+
+A reset needs no forward pass: observations are functions of qpos/qvel (envs/observations.py), and the next
+`mjx.step` recomputes every derived quantity, so a reset only writes the generalized state.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+
+with contextlib.redirect_stdout(io.StringIO()):  # mujoco.mjx prints "Failed to import warp" without warp-lang
+    from mujoco import mjx
+
+from envs import commands as commands_lib
+from envs import curriculum, geometry, observations, randomize, rewards, robot
+from envs import terrain as terrain_lib
+from envs.config import EnvConfig, validate
+
+
+@flax.struct.dataclass
+class State:
+    """brax-compatible env state (brax calls `data` `pipeline_state`; Playground calls it `data`)."""
+
+    data: mjx.Data
+    obs: dict[str, jax.Array]
+    reward: jax.Array
+    done: jax.Array
+    metrics: dict[str, jax.Array]
+    info: dict[str, Any]
+
+
+EPISODE_METRICS = ("episode/return", "episode/length_s", "episode/distance", "episode/fell", "episode/level")
+
+
+class Go1Env:
+    """Go1 joystick locomotion over graded terrain, with privileged observations for a teacher."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        self.cfg = validate(cfg)
+        t = cfg.terrain
+        self.mj_model = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
+        self.mjx_model = mjx.put_model(self.mj_model, impl="jax")
+        if self.mj_model.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
+            raise ValueError("foot forces are decoded for pyramidal friction cones; set cone='pyramidal'")
+        self.fields = randomize.ModelFields(self.mj_model)
+        self.default_pose = robot.default_pose(self.mj_model)
+        self.home_qpos = np.array(self.mj_model.key("home").qpos, np.float32)
+        self.foot_geoms = robot.ids(self.mj_model, mujoco.mjtObj.mjOBJ_GEOM, robot.FEET)
+        self.calf_bodies = robot.ids(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, robot.CALVES)
+        self.trunk_body = self.mj_model.body(robot.TRUNK).id
+        lo, hi = self.mj_model.jnt_range[1:, 0], self.mj_model.jnt_range[1:, 1]
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * cfg.rewards.soft_joint_limit
+        self.soft_limits = np.stack([mid - half, mid + half]).astype(np.float32)  # [2, 12]
+        self.rewards = rewards.active_terms(cfg.rewards)
+        self.obs_sizes = observations.sizes(cfg)
+        data0 = mjx.make_data(self.mjx_model, impl="jax")
+        contact = data0._impl.contact
+        if not np.all(np.asarray(contact.dim) == 3):
+            raise ValueError("every contact must have condim 3 (foot-terrain pairs only)")
+        # Pyramidal condim-3 contacts own 4 consecutive constraint rows; their forces sum to the normal force.
+        self._contact_rows = np.asarray(contact.efc_address)[:, None] + np.arange(4)[None]
+        self._data0 = data0
+        p = np.asarray(t.proportions, np.float64)
+        self._type_probs = p / p.sum()
+
+    # ------------------------------------------------------------------------------------------------
+    # brax Env interface
+
+    @property
+    def observation_size(self) -> dict[str, tuple[int, ...]]:
+        """Shape of each observation key."""
+        return {k: (n,) for k, n in self.obs_sizes.items()}
+
+    @property
+    def action_size(self) -> int:
+        """Number of joint targets."""
+        return robot.NUM_JOINTS
+
+    @property
+    def backend(self) -> str:
+        """Physics backend name."""
+        return "mjx"
+
+    @property
+    def unwrapped(self) -> Go1Env:
+        """This env (there are no wrappers)."""
+        return self
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]."""
+        return self.cfg.ctrl_dt
+
+    # ------------------------------------------------------------------------------------------------
+    # Reset
+
+    def reset(self, key: jax.Array) -> State:
+        """A fresh env: terrain type drawn by the configured proportions, level in 0..max_init_level."""
+        k_type, k_level, k_ep = jax.random.split(key, 3)
+        ttype = jax.random.choice(k_type, len(self._type_probs), p=jnp.asarray(self._type_probs))
+        level = jax.random.randint(k_level, (), 0, self.cfg.terrain.max_init_level + 1)
+        return self.reset_to(k_ep, ttype.astype(jnp.int32), level.astype(jnp.int32))
+
+    def reset_to(self, key: jax.Array, terrain_type: jax.Array, level: jax.Array) -> State:
+        """A fresh env on a given terrain type and level (for evaluation suites)."""
+        k_ep, k_next = jax.random.split(key)
+        qpos, qvel, info, obs = self._new_episode(k_ep, terrain_type, level)
+        info["key"] = k_next
+        data = self._data0.replace(qpos=qpos, qvel=qvel, ctrl=jnp.asarray(self.default_pose))
+        zero = jnp.float32(0.0)
+        metrics = {name: zero for name in self._metric_names()}
+        info["truncation"] = zero
+        info["terminal_obs"] = obs
+        return State(data=data, obs=obs, reward=zero, done=zero, metrics=metrics, info=info)
+
+    def _metric_names(self) -> list[str]:
+        return [f"reward/{n}" for n in self.rewards] + ["terrain_level", *EPISODE_METRICS]
+
+    def _new_episode(
+        self, key: jax.Array, terrain_type: jax.Array, level: jax.Array
+    ) -> tuple[jax.Array, jax.Array, dict[str, Any], dict[str, jax.Array]]:
+        """qpos, qvel, per-episode info and first observation of a new episode (no physics needed)."""
+        cfg = self.cfg
+        k_map, k_dr, k_cmd, k_yaw, k_push, k_noise = jax.random.split(key, 6)
+        heights = terrain_lib.generate(cfg.terrain, k_map, terrain_type, level)
+        dr = randomize.sample(cfg.randomization, k_dr)
+        yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
+        quat = jnp.array([jnp.cos(0.5 * yaw), 0.0, 0.0, jnp.sin(0.5 * yaw)])
+        z0 = self.home_qpos[2] + terrain_lib.height_at(
+            jnp, heights, jnp.zeros(()), jnp.zeros(()), cfg.terrain.half_extent, cfg.terrain.cell
+        )
+        qpos = jnp.concatenate([jnp.stack([0.0, 0.0, z0]), quat, jnp.asarray(self.default_pose)])
+        qvel = jnp.zeros(self.mj_model.nv)
+        cmd = commands_lib.steer(cfg.commands, commands_lib.sample(cfg.commands, k_cmd), yaw)
+        zeros4, zeros12 = jnp.zeros(4), jnp.zeros(robot.NUM_JOINTS)
+        info: dict[str, Any] = {
+            "step": jnp.int32(0),
+            "terrain_type": terrain_type,
+            "terrain_level": level,
+            "hfield": terrain_lib.to_elevation(heights, cfg.terrain.max_height).reshape(-1),
+            "dr": dr,
+            "command": cmd,
+            "last_action": zeros12,
+            "last_joint_vel": zeros12,
+            "feet_air_time": zeros4,
+            "last_contact": jnp.zeros(4, bool),
+            "push_force": jnp.zeros(3),
+            "push_end": jnp.int32(0),
+            "next_push": self._push_interval(k_push),
+            "start_xy": qpos[0:2],
+            "cmd_speed_sum": jnp.float32(0.0),
+            "episode_return": jnp.float32(0.0),
+        }
+        obs = self._observe(k_noise, qpos, qvel, heights, dr, zeros12, cmd.value, zeros4, jnp.zeros(3))
+        return qpos, qvel, info, obs
+
+    def _push_interval(self, key: jax.Array) -> jax.Array:
+        lo, hi = self.cfg.randomization.push_interval_s
+        return jnp.int32(jax.random.uniform(key, (), minval=lo, maxval=hi) / self.cfg.ctrl_dt)
+
+    # ------------------------------------------------------------------------------------------------
+    # Step
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Advance one control step (ctrl_dt) and auto-reset if the episode ended."""
+        cfg, info = self.cfg, state.info
+        key, k_push, k_cmd, k_noise, k_reset, k_level = jax.random.split(info["key"], 6)
+        action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
+        dr: randomize.DRParams = info["dr"]
+        heights = self._heights(info)
+
+        # APPLY ACTION AND PUSH, SIMULATE
+        push, push_end, next_push = self._push(k_push, info)
+        target = jnp.asarray(self.default_pose) + cfg.action_scale * action - dr.joint_offset
+        xfrc = state.data.xfrc_applied.at[self.trunk_body, :3].set(push)
+        data = state.data.replace(ctrl=target, xfrc_applied=xfrc)
+        model = self._model(info)
+        data = jax.lax.fori_loop(0, cfg.substeps, lambda _, d: mjx.step(model, d), data)
+
+        # MEASURE
+        qpos, qvel = data.qpos, data.qvel
+        base = observations.base_quantities(jnp, qpos, qvel)
+        foot_force = self.foot_forces(data)
+        contact = foot_force > 1.0
+        contact_filt = contact | info["last_contact"]
+        touchdown = (info["feet_air_time"] > 0.0) & contact_filt
+        air_time = info["feet_air_time"] + cfg.ctrl_dt
+        shank = geometry.shank_depth(jnp, cfg, heights, data.xpos[self.calf_bodies], data.xmat[self.calf_bodies])
+        body = geometry.body_depth(jnp, cfg, heights, qpos)
+        joint_pos = qpos[7:] - jnp.asarray(self.default_pose)
+
+        # TERMINATION AND TRUNCATION
+        up_z = 1.0 - 2.0 * (qpos[4] ** 2 + qpos[5] ** 2)  # world z of the trunk's z axis
+        finite = jnp.all(jnp.isfinite(qpos)) & jnp.all(jnp.isfinite(qvel))
+        fell = (up_z < cfg.fall_tilt_cos) | jnp.any(body > 0.0) | jnp.any(shank > cfg.shank_fall_depth) | ~finite
+        steps = info["step"] + 1
+        edge = jnp.max(jnp.abs(qpos[0:2])) > cfg.terrain.half_extent - cfg.edge_margin
+        truncated = ((steps >= cfg.episode_steps) | edge) & ~fell
+        done = fell | truncated
+
+        # REWARD
+        cmd: commands_lib.Command = info["command"]
+        quantities = rewards.StepQuantities(
+            command=cmd.value,
+            lin_vel=base["lin_vel"],
+            ang_vel=base["ang_vel"],
+            gravity=base["gravity"],
+            joint_pos=joint_pos,
+            joint_vel=qvel[6:],
+            joint_acc=(qvel[6:] - info["last_joint_vel"]) / cfg.ctrl_dt,
+            torques=data.actuator_force,
+            action=action,
+            last_action=info["last_action"],
+            air_time_on_touchdown=air_time * touchdown,
+            touchdown=touchdown.astype(jnp.float32),
+            shank_collisions=jnp.sum(shank > 0.0).astype(jnp.float32),
+            joint_limit_excess=jnp.maximum(self.soft_limits[0] - qpos[7:], 0.0)
+            + jnp.maximum(qpos[7:] - self.soft_limits[1], 0.0),
+            fell=fell.astype(jnp.float32),
+        )
+        reward, terms = rewards.compute(quantities, cfg.rewards, cfg.ctrl_dt)
+        reward = jnp.where(jnp.isfinite(reward), reward, 0.0)
+
+        # NEXT COMMAND (resampled on schedule, steered to its heading)
+        resample = steps % int(round(cfg.commands.resample_s / cfg.ctrl_dt)) == 0
+        new_cmd = commands_lib.sample(cfg.commands, k_cmd)
+        cmd = jax.tree.map(lambda a, b: jnp.where(resample, a, b), new_cmd, cmd)
+        cmd = commands_lib.steer(cfg.commands, cmd, base["yaw"])
+
+        obs = self._observe(k_noise, qpos, qvel, heights, dr, action, cmd.value, foot_force, push)
+        obs = jax.tree.map(lambda x: jnp.nan_to_num(x, posinf=0.0, neginf=0.0), obs)
+        distance = jnp.linalg.norm(qpos[0:2] - info["start_xy"])
+        cmd_speed_sum = info["cmd_speed_sum"] + jnp.linalg.norm(cmd.value[:2])
+        episode_return = info["episode_return"] + reward
+        stepped_info = {
+            **{k: v for k, v in info.items() if k not in ("key", "truncation", "terminal_obs")},
+            "step": steps,
+            "command": cmd,
+            "last_action": action,
+            "last_joint_vel": qvel[6:],
+            "feet_air_time": air_time * ~contact_filt,
+            "last_contact": contact,
+            "push_force": push,
+            "push_end": push_end,
+            "next_push": next_push,
+            "cmd_speed_sum": cmd_speed_sum,
+            "episode_return": episode_return,
+        }
+
+        # CURRICULUM AND AUTO-RESET
+        level = curriculum.next_level(
+            cfg.curriculum,
+            k_level,
+            info["terrain_level"],
+            cfg.terrain.num_levels,
+            distance,
+            cmd_speed_sum / steps,
+            cfg.episode_s,
+        )
+        qpos0, qvel0, fresh_info, fresh_obs = self._new_episode(k_reset, info["terrain_type"], level)
+        select = lambda new, old: jnp.where(done, new, old)  # noqa: E731
+        next_info = jax.tree.map(select, fresh_info, stepped_info)
+        next_info["key"] = key
+        next_info["truncation"] = truncated.astype(jnp.float32)
+        next_info["terminal_obs"] = obs
+        data = data.replace(
+            qpos=select(qpos0, qpos),
+            qvel=select(qvel0, qvel),
+            qacc_warmstart=select(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
+            xfrc_applied=select(jnp.zeros_like(data.xfrc_applied), data.xfrc_applied),
+            time=select(jnp.zeros_like(data.time), data.time),
+        )
+        next_obs = jax.tree.map(select, fresh_obs, obs)
+
+        done_f = done.astype(jnp.float32)
+        metrics = {
+            **terms,
+            "terrain_level": info["terrain_level"].astype(jnp.float32),
+            "episode/return": episode_return * done_f,
+            "episode/length_s": steps * cfg.ctrl_dt * done_f,
+            "episode/distance": distance * done_f,
+            "episode/fell": fell.astype(jnp.float32),
+            "episode/level": info["terrain_level"].astype(jnp.float32) * done_f,
+        }
+        return State(data=data, obs=next_obs, reward=reward, done=done_f, metrics=metrics, info=next_info)
+
+    # ------------------------------------------------------------------------------------------------
+    # Pieces
+
+    def _heights(self, info: dict[str, Any]) -> jax.Array:
+        """The env's terrain heights [m], [cells, cells]."""
+        t = self.cfg.terrain
+        return terrain_lib.from_elevation(info["hfield"].reshape(t.cells, t.cells), t.max_height)
+
+    def _model(self, info: dict[str, Any]) -> mjx.Model:
+        """The env's own model: its terrain map and randomized physical parameters."""
+        fields = self.fields.randomized(jnp, info["dr"])
+        return self.mjx_model.replace(hfield_data=info["hfield"], **fields)
+
+    def _push(self, key: jax.Array, info: dict[str, Any]) -> tuple[jax.Array, jax.Array, jax.Array]:
+        """Force on the trunk this step (world frame) and the updated push schedule."""
+        r = self.cfg.randomization
+        t = info["step"]
+        start = (t >= info["next_push"]) & (r.push_force > 0.0)
+        k_dir, k_mag, k_next = jax.random.split(key, 3)
+        angle = jax.random.uniform(k_dir, (), minval=-jnp.pi, maxval=jnp.pi)
+        magnitude = jax.random.uniform(k_mag, (), minval=0.0, maxval=r.push_force)
+        new_force = jnp.stack([jnp.cos(angle), jnp.sin(angle), 0.0]) * magnitude
+        ongoing = t < info["push_end"]
+        force = jnp.where(start, new_force, jnp.where(ongoing, info["push_force"], 0.0))
+        duration = jnp.int32(math.ceil(r.push_duration_s / self.cfg.ctrl_dt))
+        push_end = jnp.where(start, t + duration, info["push_end"])
+        next_push = jnp.where(start, t + self._push_interval(k_next), info["next_push"])
+        return force, push_end, next_push
+
+    def foot_forces(self, data: mjx.Data) -> jax.Array:
+        """Normal contact force on each foot [4] [N] (FR, FL, RR, RL) from the last substep's solution."""
+        impl = data._impl  # MJX-JAX keeps contacts and constraint forces here
+        normal = impl.efc_force[self._contact_rows].sum(axis=-1)  # [ncon]
+        geom = impl.contact.geom  # [ncon, 2]
+        on_foot = (geom[:, :, None] == jnp.asarray(self.foot_geoms)[None, None]).any(axis=1)  # [ncon, 4]
+        return normal @ on_foot.astype(normal.dtype)
+
+    def _observe(
+        self,
+        key: jax.Array,
+        qpos: jax.Array,
+        qvel: jax.Array,
+        heights: jax.Array,
+        dr: randomize.DRParams,
+        last_action: jax.Array,
+        command: jax.Array,
+        foot_force: jax.Array,
+        push_world: jax.Array,
+    ) -> dict[str, jax.Array]:
+        noise = jax.random.uniform(key, (self.obs_sizes["proprio"],), minval=-1.0, maxval=1.0)
+        return observations.observe(
+            jnp,
+            self.cfg,
+            qpos=qpos,
+            qvel=qvel,
+            heights=heights,
+            default_pose=jnp.asarray(self.default_pose),
+            dr_parts=randomize.privileged_parts(dr),
+            last_action=last_action,
+            command=command,
+            foot_force=foot_force,
+            push_world=push_world,
+            noise=noise,
+        )

@@ -1,0 +1,139 @@
+"""Reward terms: a table of small pure functions of one step's quantities, and the scales that weigh them.
+
+Each term returns an unscaled per-env scalar. The env multiplies by the scale and by ctrl_dt, logs every term as
+`reward/<name>`, and skips terms whose scale is 0 (legged_gym's habit). An unknown name in the scales is a
+config error (envs/config.py validate).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+from envs.config import RewardConfig
+
+
+@flax.struct.dataclass
+class StepQuantities:
+    """What the reward terms may read about one control step (base frame unless noted)."""
+
+    command: jax.Array  # [3] vx, vy [m/s], yaw rate [rad/s]
+    lin_vel: jax.Array  # [3] base linear velocity [m/s]
+    ang_vel: jax.Array  # [3] base angular velocity [rad/s]
+    gravity: jax.Array  # [3] gravity direction in the base frame
+    joint_pos: jax.Array  # [12] true joint angles - default pose [rad]
+    joint_vel: jax.Array  # [12] [rad/s]
+    joint_acc: jax.Array  # [12] finite-difference acceleration over the control step [rad/s^2]
+    torques: jax.Array  # [12] actuator torques [N*m]
+    action: jax.Array  # [12] this step's action
+    last_action: jax.Array  # [12] the previous step's action
+    air_time_on_touchdown: jax.Array  # [4] swing duration of feet that touched down this step, else 0 [s]
+    touchdown: jax.Array  # [4] 1 where a foot touched down this step
+    shank_collisions: jax.Array  # number of knee/shank points below the terrain
+    joint_limit_excess: jax.Array  # [12] rad beyond the soft joint limits (>= 0)
+    fell: jax.Array  # 1 if the episode ended by a fall this step
+
+
+Term = Callable[[StepQuantities, RewardConfig], jax.Array]
+
+
+def tracking_lin_vel(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """exp(-|v_cmd_xy - v_xy|^2 / sigma)."""
+    err = jnp.sum(jnp.square(q.command[:2] - q.lin_vel[:2]))
+    return jnp.exp(-err / cfg.tracking_sigma)
+
+
+def tracking_ang_vel(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """exp(-(w_cmd - w_z)^2 / sigma)."""
+    return jnp.exp(-jnp.square(q.command[2] - q.ang_vel[2]) / cfg.tracking_sigma)
+
+
+def lin_vel_z(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Vertical base velocity squared."""
+    return jnp.square(q.lin_vel[2])
+
+
+def ang_vel_xy(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Roll and pitch rates squared."""
+    return jnp.sum(jnp.square(q.ang_vel[:2]))
+
+
+def orientation(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Tilt: squared horizontal part of the gravity direction in the base frame."""
+    return jnp.sum(jnp.square(q.gravity[:2]))
+
+
+def torques(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Sum of squared joint torques."""
+    return jnp.sum(jnp.square(q.torques))
+
+
+def dof_acc(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Sum of squared joint accelerations."""
+    return jnp.sum(jnp.square(q.joint_acc))
+
+
+def action_rate(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Sum of squared action changes."""
+    return jnp.sum(jnp.square(q.action - q.last_action))
+
+
+def feet_air_time(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Sum over touchdowns of (swing time - target); rewards long steps, only when asked to move."""
+    moving = jnp.linalg.norm(q.command[:2]) > 0.1
+    return jnp.sum((q.air_time_on_touchdown - cfg.air_time_target) * q.touchdown) * moving
+
+
+def collision(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Number of knee/shank points touching the terrain."""
+    return q.shank_collisions
+
+
+def dof_pos_limits(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Radians beyond the soft joint limits, summed."""
+    return jnp.sum(q.joint_limit_excess)
+
+
+def stand_still(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Distance from the default pose when the planar command is zero."""
+    still = jnp.linalg.norm(q.command[:2]) < 0.1
+    return jnp.sum(jnp.abs(q.joint_pos)) * still
+
+
+def termination(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """1 on the step the robot falls (not on time-outs)."""
+    return q.fell
+
+
+REWARD_TERMS: dict[str, Term] = {
+    "tracking_lin_vel": tracking_lin_vel,
+    "tracking_ang_vel": tracking_ang_vel,
+    "lin_vel_z": lin_vel_z,
+    "ang_vel_xy": ang_vel_xy,
+    "orientation": orientation,
+    "torques": torques,
+    "dof_acc": dof_acc,
+    "action_rate": action_rate,
+    "feet_air_time": feet_air_time,
+    "collision": collision,
+    "dof_pos_limits": dof_pos_limits,
+    "stand_still": stand_still,
+    "termination": termination,
+}
+
+
+def active_terms(cfg: RewardConfig) -> dict[str, tuple[Term, float]]:
+    """The terms with a non-zero scale."""
+    return {name: (REWARD_TERMS[name], s) for name, s in cfg.scales.items() if s != 0.0}
+
+
+def compute(q: StepQuantities, cfg: RewardConfig, dt: float) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Total reward and each scaled term (`reward/<name>`), all multiplied by dt."""
+    terms = {f"reward/{name}": fn(q, cfg) * scale * dt for name, (fn, scale) in active_terms(cfg).items()}
+    total = sum(terms.values(), jnp.float32(0.0))
+    if cfg.only_positive:
+        total = jnp.maximum(total, 0.0)
+    return total, terms

@@ -1,0 +1,107 @@
+"""The Go1-class robot: names, nominal gains, the default pose, and the MuJoCo model with its terrain.
+
+`build_model` is the single place where the MJCF (envs/assets/go1.xml) meets the config: it adds the height
+field the terrain generator fills, and writes the physics options. The MJX env and the CPU twin both call it,
+so they simulate the same model.
+"""
+
+from __future__ import annotations
+
+import pathlib
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+ASSET = pathlib.Path(__file__).parent / "assets" / "go1.xml"
+
+LEGS = ("FR", "FL", "RR", "RL")
+JOINTS = tuple(f"{leg}_{part}_joint" for leg in LEGS for part in ("hip", "thigh", "calf"))
+FEET = tuple(f"{leg}_foot" for leg in LEGS)
+KNEES = tuple(f"{leg}_knee" for leg in LEGS)
+HIPS = tuple(f"{leg}_hip" for leg in LEGS)
+TRUNK = "trunk"
+TERRAIN = "terrain"
+NUM_JOINTS = 12
+
+# Points on the trunk and hips (trunk frame, [m]) that must stay above the terrain: the trunk box corners
+# (half-size 0.1881 x 0.04675 x 0.057 plus the head) and the hip motors. Below the ground means a fall.
+BODY_POINTS = np.array(
+    [[sx * 0.24, sy * 0.06, sz * 0.057] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    + [[sx * 0.1881, sy * 0.13, 0.0] for sx in (-1, 1) for sy in (-1, 1)],
+    dtype=np.float32,
+)
+BODY_RADII = np.array([0.0] * 8 + [0.046] * 4, dtype=np.float32)  # [m] clearance kept around each point
+
+# Points along each calf (calf frame, [m]) standing in for knee/shank collision geometry, and their radii.
+# The foot sphere sits at z = -0.213; the shank points stop short of it.
+CALVES = tuple(f"{leg}_calf" for leg in LEGS)
+SHANK_POINTS = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.07], [0.0, 0.0, -0.14]], dtype=np.float32)
+SHANK_RADII = np.array([0.025, 0.015, 0.015], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Simulation settings, chosen by benchmarks/physics_settings.py and kept by tests/envs/test_physics.py.
+
+    The cheapest setting whose MJX drops settle where converged C MuJoCo settles (benchmarks/RESULTS.md)."""
+
+    timestep: float = 0.005
+    """Physics step [s] (legged_gym's); control runs at EnvConfig.ctrl_dt, i.e. ctrl_dt / timestep substeps."""
+    iterations: int = 2
+    """Newton solver iterations. 1 (Playground's value) also settles, but drifts 2-4x more after a hard drop."""
+    ls_iterations: int = 4
+    """Line-search iterations of the Newton solver."""
+    kp: float = 30.0
+    """Nominal PD stiffness of every joint servo [N*m/rad]."""
+    kd: float = 0.8
+    """Nominal PD damping of every joint servo [N*m*s/rad]."""
+
+
+def build_model(
+    physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float
+) -> mujoco.MjModel:
+    """Compile the robot with a square height field of `map_cells` x `map_cells` samples.
+
+    The height field spans [-half_extent, half_extent]^2 in x and y. MuJoCo stores elevations in [0, 1] scaled
+    by `size[2]`; we map heights h in [-max_height, max_height] [m] to elevations (h + max_height) / (2 max_height)
+    and lower the geom by max_height, so a stored height of 0 m sits at z = 0 (see terrain.to_elevation).
+    """
+    spec = mujoco.MjSpec.from_file(str(ASSET))
+    spec.option.timestep = physics.timestep
+    spec.option.iterations = physics.iterations
+    spec.option.ls_iterations = physics.ls_iterations
+    spec.add_hfield(
+        name=TERRAIN,
+        size=[half_extent, half_extent, 2.0 * max_height, 0.05],
+        nrow=map_cells,
+        ncol=map_cells,
+        userdata=[0.5] * (map_cells * map_cells),
+    )
+    spec.worldbody.add_geom(
+        name=TERRAIN,
+        type=mujoco.mjtGeom.mjGEOM_HFIELD,
+        hfieldname=TERRAIN,
+        pos=[0.0, 0.0, -max_height],
+        contype=1,
+        conaffinity=0,
+        condim=3,
+        priority=1,  # the terrain's friction wins over the feet's, so one number randomizes it
+        friction=[1.0, 0.005, 0.0001],
+        rgba=[0.55, 0.6, 0.65, 1.0],
+    )
+    model = spec.compile()
+    model.actuator_gainprm[:, 0] = physics.kp
+    model.actuator_biasprm[:, 1] = -physics.kp
+    model.actuator_biasprm[:, 2] = -physics.kd
+    return model
+
+
+def default_pose(model: mujoco.MjModel) -> np.ndarray:
+    """Joint angles of the 'home' keyframe [rad], shape [12]."""
+    return np.array(model.key("home").qpos[7:], dtype=np.float32)
+
+
+def ids(model: mujoco.MjModel, kind: mujoco.mjtObj, names: tuple[str, ...]) -> np.ndarray:
+    """Ids of named objects, in the given order."""
+    return np.array([mujoco.mj_name2id(model, kind, n) for n in names], dtype=np.int32)

@@ -1,0 +1,145 @@
+"""The env contract: observation layout (and the README's table of it), determinism, NaN-free random rollouts
+on every terrain type, randomization visible to the teacher, terminal observations kept, reward terms logged."""
+
+from __future__ import annotations
+
+import pathlib
+import re
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs import observations, randomize, rewards
+from tests.conftest import NUM_ENVS, all_types
+
+README = pathlib.Path(__file__).parents[2] / "README.md"
+
+
+def readme_table() -> dict[str, list[tuple[str, int]]]:
+    """Rows `| key | slice | size | ...` of the README's observation table."""
+    rows: dict[str, list[tuple[str, int]]] = {"proprio": [], "privileged": []}
+    for line in README.read_text().splitlines():
+        m = re.match(r"^\|\s*`?(proprio|privileged)`?\s*\|\s*`([a-z_]+)`\s*\|\s*(\d+)\s*\|", line)
+        if m:
+            rows[m.group(1)].append((m.group(2), int(m.group(3))))
+    return rows
+
+
+def test_readme_table_matches_layout() -> None:
+    layout = observations.layout(envs.rough())
+    table = readme_table()
+    assert table["proprio"] == list(layout["proprio"])
+    # The README lists the privileged slices that follow the (repeated) proprio ones.
+    n = len(layout["proprio"])
+    assert table["privileged"] == list(layout["privileged"][n:])
+
+
+def test_obs_shapes_match_layout(env: envs.Go1Env, rollout: dict) -> None:
+    sizes = observations.sizes(env.cfg)
+    for state in (rollout["first"], rollout["states"][-1]):
+        assert set(state.obs) == {"proprio", "privileged"}
+        for k, n in sizes.items():
+            assert state.obs[k].shape == (NUM_ENVS, n)
+            assert state.info["terminal_obs"][k].shape == (NUM_ENVS, n)
+    assert env.observation_size == {k: (n,) for k, n in sizes.items()}
+
+
+def test_random_rollout_is_finite_on_every_type(env: envs.Go1Env, batched: dict, keys: jax.Array) -> None:
+    seen = set()
+    for level in (2, 9):
+        for offset in range(2):
+            types = (all_types(level)[0] + offset) % len(envs.TERRAIN_NAMES)
+            seen |= set(np.asarray(types).tolist())
+            state = batched["reset_to"](keys, types, jnp.full(NUM_ENVS, level, jnp.int32))
+            for i in range(30):
+                a = jax.random.uniform(jax.random.PRNGKey(i), (NUM_ENVS, env.action_size), minval=-2, maxval=2)
+                state = batched["step"](state, a)
+                for leaf in jax.tree.leaves((state.obs, state.reward, state.data.qpos)):
+                    assert np.all(np.isfinite(np.asarray(leaf)))
+    assert seen == set(range(len(envs.TERRAIN_NAMES)))
+
+
+def test_same_key_same_rollout(env: envs.Go1Env, batched: dict, keys: jax.Array, rollout: dict) -> None:
+    state = batched["reset"](keys)
+    key = jax.random.PRNGKey(1)
+    for i in range(5):
+        action = jax.random.uniform(jax.random.fold_in(key, i), (NUM_ENVS, env.action_size), minval=-1, maxval=1)
+        state = batched["step"](state, action)
+    ref = rollout["states"][5]
+    for a, b in zip(jax.tree.leaves(state.obs), jax.tree.leaves(ref.obs)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    other = batched["reset"](jax.random.split(jax.random.PRNGKey(99), NUM_ENVS))
+    assert not np.allclose(np.asarray(other.obs["privileged"]), np.asarray(rollout["first"].obs["privileged"]))
+
+
+def test_randomization_changes_per_episode_and_is_observed(env: envs.Go1Env, rollout: dict) -> None:
+    cfg = env.cfg
+    states = rollout["states"]
+    dones = np.stack([np.asarray(s.done) for s in states[1:]])  # [T, B]
+    env_i, t = next((b, int(np.argmax(dones[:, b]))) for b in range(NUM_ENVS) if dones[:, b].any())
+    before, after = states[t], states[t + 1]  # the episode ended on step t + 1
+    dr_before = jax.tree.map(lambda x: np.asarray(x)[env_i], before.info["dr"])
+    dr_after = jax.tree.map(lambda x: np.asarray(x)[env_i], after.info["dr"])
+    assert dr_before.friction != dr_after.friction
+    assert not np.allclose(dr_before.joint_offset, dr_after.joint_offset)
+    for state, dr in ((before, dr_before), (after, dr_after)):
+        priv = np.asarray(state.obs["privileged"])[env_i]
+        for name, value in randomize.privileged_parts(dr).items():
+            np.testing.assert_allclose(priv[observations.slice_of(cfg, "privileged", name)], np.ravel(value), rtol=1e-6)
+
+
+def test_terminal_obs_kept_on_truncation(env: envs.Go1Env, rollout: dict) -> None:
+    """Episodes of the smoke config last 2 s = 100 steps; at a time-out the terminal obs is the old episode's."""
+    truncated_any = False
+    for prev, state in zip(rollout["states"][:-1], rollout["states"][1:]):
+        trunc = np.asarray(state.info["truncation"]) > 0
+        for b in np.flatnonzero(trunc):
+            truncated_any = True
+            assert state.done[b] == 1.0
+            term = np.asarray(state.info["terminal_obs"]["privileged"])[b]
+            first = np.asarray(state.obs["privileged"])[b]
+            # the terminal obs continues the old episode: same randomization as before the reset ...
+            s = observations.slice_of(env.cfg, "privileged", "joint_offset")
+            np.testing.assert_allclose(term[s], np.asarray(prev.obs["privileged"])[b][s])
+            # ... and the returned obs starts the new one
+            assert not np.allclose(term[s], first[s])
+        not_done = np.asarray(state.done) == 0
+        np.testing.assert_array_equal(
+            np.asarray(state.info["terminal_obs"]["privileged"])[not_done], np.asarray(state.obs["privileged"])[not_done]
+        )
+    assert truncated_any, "no episode reached its time limit in the rollout"
+
+
+def test_every_active_reward_term_is_logged(env: envs.Go1Env, rollout: dict) -> None:
+    state = rollout["states"][-1]
+    logged = {k.removeprefix("reward/") for k in state.metrics if k.startswith("reward/")}
+    assert logged == {k for k, v in env.cfg.rewards.scales.items() if v != 0}
+    assert logged <= set(rewards.REWARD_TERMS)
+
+
+def test_actions_move_the_robot_and_pushes_happen(env: envs.Go1Env, rollout: dict) -> None:
+    s = observations.slice_of(env.cfg, "privileged", "push_force")
+    pushes = [np.abs(np.asarray(st.obs["privileged"])[:, s]).max() for st in rollout["states"]]
+    assert max(pushes) > 1.0  # the smoke config pushes every 0.5-1 s
+    qpos = np.stack([np.asarray(st.data.qpos)[:, 7:] for st in rollout["states"][1:20]])
+    assert qpos.std(axis=0).max() > 0.01
+
+
+@pytest.mark.parametrize("bad", [{"ctrl_dt": 0.013}, {"episode_s": 0.0}, {"action_scale": -1.0}])
+def test_invalid_config_names_the_field(bad: dict) -> None:
+    import dataclasses
+
+    with pytest.raises(envs.ConfigError, match=next(iter(bad))):
+        envs.validate(dataclasses.replace(envs.rough(), **bad))
+
+
+def test_unknown_reward_term_is_an_error() -> None:
+    import dataclasses
+
+    cfg = envs.rough()
+    bad = dataclasses.replace(cfg, rewards=dataclasses.replace(cfg.rewards, scales={"trackin_lin_vel": 1.0}))
+    with pytest.raises(envs.ConfigError, match="trackin_lin_vel"):
+        envs.validate(bad)

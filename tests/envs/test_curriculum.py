@@ -1,0 +1,70 @@
+"""The curriculum rule (legged_gym's), as a pure function and inside the env."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from envs import curriculum
+from envs.config import CurriculumConfig
+
+CFG = CurriculumConfig(promote_distance=3.0, demote_fraction=0.5)
+KEY = jax.random.PRNGKey(0)
+
+
+def level_after(level: int, distance: float, speed: float = 0.5, cfg: CurriculumConfig = CFG) -> int:
+    return int(curriculum.next_level(cfg, KEY, jnp.int32(level), 10, jnp.float32(distance), jnp.float32(speed), 20.0))
+
+
+def test_promotes_after_walking_far() -> None:
+    assert level_after(4, 3.0) == 5
+    assert level_after(0, 3.5) == 1
+
+
+def test_demotes_after_falling_short() -> None:
+    # commanded 0.5 m/s for 20 s = 10 m, capped at 3 m; half of that is 1.5 m
+    assert level_after(4, 1.49) == 3
+    assert level_after(0, 0.0) == 0  # clipped at the bottom
+
+
+def test_stays_in_between_and_for_slow_commands() -> None:
+    assert level_after(4, 2.0) == 4
+    # a 0.05 m/s command asks for 1 m in 20 s; 0.6 m is more than half of it
+    assert level_after(4, 0.6, speed=0.05) == 4
+
+
+def test_top_level_promotion_restarts_at_a_random_level() -> None:
+    levels = [
+        int(curriculum.next_level(CFG, jax.random.PRNGKey(i), jnp.int32(9), 10, jnp.float32(3.5), jnp.float32(0.5), 20.0))
+        for i in range(40)
+    ]
+    assert all(0 <= lv <= 9 for lv in levels)
+    assert len(set(levels)) > 3
+
+
+def test_disabled_keeps_the_level() -> None:
+    off = dataclasses.replace(CFG, enabled=False)
+    assert level_after(4, 10.0, cfg=off) == 4
+    assert level_after(4, 0.0, cfg=off) == 4
+
+
+@pytest.mark.slow
+def test_env_applies_the_rule_at_episode_end(rollout: dict) -> None:
+    """In the smoke rollout, every episode end moves the level by the rule applied to that episode."""
+    checked = 0
+    for prev, state in zip(rollout["states"][:-1], rollout["states"][1:]):
+        for b in np.flatnonzero(np.asarray(state.done) > 0):
+            old = int(prev.info["terrain_level"][b])
+            new = int(state.info["terrain_level"][b])
+            distance = float(state.metrics["episode/distance"][b])
+            up = distance >= 0.8  # smoke config: promote_distance 0.8 m
+            if up:
+                assert new == old + 1 or old == 9
+            else:
+                assert new in (old, max(old - 1, 0))
+            checked += 1
+    assert checked > 0

@@ -1,0 +1,82 @@
+"""Physics settings are chosen by test: MJX settles the robot where converged C MuJoCo does, and MJX and the CPU
+twin follow the same trajectory under the same actions for the first 0.2 s."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from envs import settling
+from envs.twin import MujocoTwin
+from tests.conftest import NUM_ENVS, smoke_config
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize(
+    "cases, drop, tol_z, tol_xy",
+    [
+        (settling.CASES, settling.DROP_HEIGHT, 0.01, 0.02),
+        (settling.HARD_CASES, settling.HARD_DROP_HEIGHT, 0.002, 0.02),
+    ],
+    ids=["gentle", "hard"],
+)
+def test_mjx_settles_where_c_mujoco_settles(cases: tuple, drop: float, tol_z: float, tol_xy: float) -> None:
+    cfg = envs.rough()
+    out = settling.mjx_drops(cfg, cases, drop_height=drop)
+    assert np.all(np.isfinite(out["qpos"]))
+    assert np.all(out["zmax"] <= out["z0"] + 0.01), "the robot bounced above its drop height"
+    for i, case in enumerate(cases):
+        ref = settling.reference(cfg, case, drop_height=drop)
+        q = ref["qpos"]
+        assert 1 - 2 * (q[4] ** 2 + q[5] ** 2) > 0.85, f"{case}: reference robot is not upright; pick another case"
+        assert abs(out["qpos"][i, 2] - q[2]) < tol_z, case.terrain.name
+        assert np.linalg.norm(out["qpos"][i, :2] - q[:2]) < tol_xy, case.terrain.name
+
+
+def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
+    """Same terrain, randomization, initial state and actions; MJX (float32) vs C MuJoCo (float64)."""
+    base = smoke_config()
+    cfg = dataclasses.replace(
+        base,
+        randomization=dataclasses.replace(base.randomization, push_force=0.0),
+        noise=dataclasses.replace(base.noise, level=0.0),
+    )
+    env = envs.Go1Env(cfg)
+    keys = jax.random.split(jax.random.PRNGKey(5), NUM_ENVS)
+    types = jnp.array([1, 3, 4, 6], jnp.int32)  # rough, rough slope, stairs up, obstacles
+    state = jax.jit(jax.vmap(env.reset_to))(keys, types, jnp.full(NUM_ENVS, 3, jnp.int32))
+    step = jax.jit(jax.vmap(env.step))
+    actions = 0.5 * np.asarray(jax.random.normal(jax.random.PRNGKey(6), (10, NUM_ENVS, env.action_size)))
+    twin = MujocoTwin(cfg)
+    t = cfg.terrain
+    for b in range(NUM_ENVS):
+        heights = envs.terrain.from_elevation(np.asarray(state.info["hfield"][b]).reshape(t.cells, t.cells), t.max_height)
+        dr = jax.tree.map(lambda x: np.asarray(x)[b], state.info["dr"])
+        obs = twin.reset(heights, dr, np.asarray(state.data.qpos[b], np.float64), np.asarray(state.info["command"].value[b]))
+        np.testing.assert_allclose(obs["privileged"], np.asarray(state.obs["privileged"][b]), atol=1e-5)
+    mjx_qpos, c_qpos = [], []
+    s = state
+    for k in range(10):
+        s = step(s, jnp.asarray(actions[k]))
+        mjx_qpos.append(np.asarray(s.data.qpos))
+    assert not np.any(np.asarray(s.done)), "an episode ended during the comparison"
+    for b in range(NUM_ENVS):
+        heights = envs.terrain.from_elevation(np.asarray(state.info["hfield"][b]).reshape(t.cells, t.cells), t.max_height)
+        dr = jax.tree.map(lambda x: np.asarray(x)[b], state.info["dr"])
+        twin.reset(heights, dr, np.asarray(state.data.qpos[b], np.float64), np.asarray(state.info["command"].value[b]))
+        traj = []
+        for k in range(10):
+            obs, _ = twin.step(actions[k, b])
+            traj.append(twin.data.qpos.copy())
+        c_qpos.append(np.stack(traj))
+        err = np.abs(np.stack([q[b] for q in mjx_qpos]) - c_qpos[-1])
+        # 0.1 s: millimetres; 0.2 s: contacts make trajectories diverge slowly (Playground's Go1: 1e-2 at 0.2 s)
+        assert err[:5].max() < 5e-3, (b, err[:5].max())
+        assert err.max() < 3e-2, (b, err.max())
+        np.testing.assert_allclose(obs["privileged"][:3], np.asarray(s.obs["privileged"][b][:3]), atol=0.02)

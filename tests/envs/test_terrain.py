@@ -1,0 +1,113 @@
+"""Terrain generator formulas and the height lookup."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+
+from envs import robot, terrain
+from envs.terrain import TerrainConfig, TerrainType
+
+CFG = TerrainConfig()
+
+
+def make(t: TerrainType, level: int, seed: int = 0) -> np.ndarray:
+    return np.asarray(terrain.generate(CFG, jax.random.PRNGKey(seed), jnp.int32(t), jnp.int32(level)))
+
+
+def ring_profile(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Heights along +x from the centre (row through y = 0), with their x."""
+    mid = CFG.cells // 2
+    x = np.linspace(-CFG.half_extent, CFG.half_extent, CFG.cells)
+    return x[mid:], h[mid, mid:]
+
+
+@pytest.mark.parametrize("level", [0, 3, 6, 9])
+def test_stair_riser_matches_formula(level: int) -> None:
+    d = level / 9
+    for t, sign in ((TerrainType.STAIRS_UP, 1.0), (TerrainType.STAIRS_DOWN, -1.0)):
+        _, prof = ring_profile(make(t, level))
+        jumps = np.diff(prof)
+        jumps = jumps[np.abs(jumps) > 1e-6]
+        np.testing.assert_allclose(jumps, sign * (0.05 + 0.18 * d), rtol=1e-5)
+
+
+@pytest.mark.parametrize("level", [1, 5, 9])
+def test_slope_gradient_matches_formula(level: int) -> None:
+    x, prof = ring_profile(make(TerrainType.SLOPE, level))
+    off = x > 0.5 * CFG.platform + 0.1
+    grad = np.abs(np.diff(prof[off]) / np.diff(x[off]))
+    np.testing.assert_allclose(grad, 0.4 * level / 9, rtol=1e-4)
+
+
+@pytest.mark.parametrize("level", [0, 4, 9])
+def test_obstacle_heights_match_formula(level: int) -> None:
+    hmax = 0.05 + 0.2 * level / 9
+    values = np.unique(make(TerrainType.OBSTACLES, level, seed=3))
+    allowed = np.array([-1.0, -0.5, 0.0, 0.5, 1.0]) * hmax
+    assert np.all(np.min(np.abs(values[:, None] - allowed[None]), axis=1) < 1e-6), values
+    assert np.abs(values).max() == pytest.approx(hmax, rel=1e-5)
+
+
+@pytest.mark.parametrize("level", [0, 5, 9])
+def test_rough_amplitude_matches_formula(level: int) -> None:
+    a = 0.01 + 0.09 * level / 9
+    h = make(TerrainType.ROUGH, level, seed=1)
+    assert h.max() - h.min() <= a + 1e-6
+    assert h.max() - h.min() > 0.8 * a  # 41 x 41 uniform draws reach close to both ends
+
+
+def test_platform_is_flat_and_level_zero_is_gentle() -> None:
+    mid, half = CFG.cells // 2, int(0.5 * CFG.platform / CFG.cell) - 1  # strictly inside the platform
+    for t in TerrainType:
+        h = make(t, 9)
+        assert np.all(h[mid - half : mid + half + 1, mid - half : mid + half + 1] == 0.0), t.name
+    assert CFG.max_height >= max(np.abs(make(t, 9)).max() for t in TerrainType)
+
+
+def test_height_at_matches_mujoco_ray_cast() -> None:
+    """Our lookup is the surface MuJoCo collides with: compare against mj_ray on a random map."""
+    rng = np.random.default_rng(0)
+    n, half, hmax = 21, 1.0, 0.5
+    heights = rng.uniform(-0.3, 0.3, (n, n)).astype(np.float32)
+    spec = mujoco.MjSpec()
+    spec.add_hfield(name="h", size=[half, half, 2 * hmax, 0.1], nrow=n, ncol=n, userdata=[0.5] * (n * n))
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="h", pos=[0, 0, -hmax])
+    model = spec.compile()
+    model.hfield_data[:] = terrain.to_elevation(heights, hmax).ravel()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    xy = rng.uniform(-0.95 * half, 0.95 * half, (200, 2))
+    geomid = np.zeros(1, np.int32)
+    ray = np.array(
+        [5.0 - mujoco.mj_ray(model, data, np.array([x, y, 5.0]), np.array([0, 0, -1.0]), None, 1, -1, geomid)
+         for x, y in xy]
+    )
+    cell = 2 * half / (n - 1)
+    ours = terrain.height_at(np, heights, xy[:, 0], xy[:, 1], half, cell)
+    np.testing.assert_allclose(ours, ray, atol=1e-5)
+    ours_jax = terrain.height_at(jnp, jnp.asarray(heights), jnp.asarray(xy[:, 0]), jnp.asarray(xy[:, 1]), half, cell)
+    np.testing.assert_allclose(np.asarray(ours_jax), ours, atol=1e-5)
+
+
+def test_height_at_is_exact_at_nodes_and_clamps_outside() -> None:
+    heights = np.arange(12, dtype=np.float32).reshape(3, 4)  # rows = y, cols = x
+    half, cell = 1.5, 1.0  # x in [-1.5, 1.5] (4 cols); the map is treated as 3 rows starting at y = -1.5
+    xs, ys = np.array([-1.5, -0.5, 1.5]), np.array([-1.5, -0.5, 0.5])
+    np.testing.assert_allclose(terrain.height_at(np, heights, xs, ys, half, cell), [0.0, 5.0, 11.0])
+    assert terrain.height_at(np, heights, np.array(9.0), np.array(-9.0), half, cell) == 3.0
+
+
+def test_type_of_env_follows_proportions() -> None:
+    types = terrain.type_of_env(CFG, 1000)
+    share = np.bincount(types, minlength=len(TerrainType)) / 1000
+    np.testing.assert_allclose(share, np.asarray(CFG.proportions) / sum(CFG.proportions), atol=2e-3)
+
+
+def test_model_has_the_terrain_grid() -> None:
+    m = robot.build_model(robot.PhysicsConfig(), CFG.cells, CFG.half_extent, CFG.max_height)
+    assert (m.hfield_nrow[0], m.hfield_ncol[0]) == (CFG.cells, CFG.cells)
+    assert m.body_subtreemass[1] == pytest.approx(12.74, abs=0.01)
