@@ -1,0 +1,90 @@
+"""lbc-quadruped command line.
+
+    python train.py                 the demo (CPU, minutes): what exists of teacher -> student -> evaluation
+    python train.py teacher ...     PPO teacher on privileged observations          (issue 3, not yet built)
+    python train.py student ...     DAgger student from a teacher checkpoint         (issue 4, not yet built)
+    python train.py eval ...        CPU evaluation suite over terrain types          (issue 5, not yet built)
+    python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)
+
+Every subcommand takes `--help`. Configs are frozen dataclasses parsed by tyro; unknown flags are errors.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import runpy
+import sys
+from dataclasses import dataclass
+
+import tyro
+
+ROOT = pathlib.Path(__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class Demo:
+    """Tour the environment on the CPU: an MJX rollout and a CPU-twin stand on every terrain type."""
+
+    level: int = 5
+    """Terrain level for the tour (0..9)."""
+    mjx_envs: int = 4
+    """Number of MJX envs stepped on the CPU."""
+    mjx_steps: int = 50
+    """Control steps of the MJX rollout (1 s)."""
+    stand_s: float = 2.0
+    """Seconds the robot stands in the CPU twin on each terrain type."""
+
+
+@dataclass(frozen=True)
+class Bench:
+    """Env-steps/s vs number of envs (on this machine's default JAX device)."""
+
+    num_envs: tuple[int, ...] = (16, 64)
+    """Env counts to time."""
+    unroll: int = 20
+    """Steps per timed jitted scan."""
+    baseline: bool = False
+    """Also time MuJoCo Playground's Go1JoystickRoughTerrain (needs the `playground` package)."""
+
+
+def demo(cfg: Demo) -> None:
+    """Run the environment tour and say which parts of the pipeline are still missing."""
+    from envs.demo import tour
+
+    tour(level=cfg.level, mjx_envs=cfg.mjx_envs, mjx_steps=cfg.mjx_steps, stand_s=cfg.stand_s)
+    print(
+        "\nNot built yet: the teacher (issue 3), the DAgger student (issue 4) and the evaluation suite "
+        "(issue 5).\nOnce they exist, `python train.py` distils a student from the shipped teacher and "
+        "compares them on the CPU."
+    )
+
+
+def bench(cfg: Bench) -> None:
+    """Time the MJX env (see benchmarks/env_throughput.py for every option)."""
+    argv = ["env_throughput.py", "--num-envs", *map(str, cfg.num_envs), "--unroll", str(cfg.unroll)]
+    if cfg.baseline:
+        argv.append("--baseline")
+    sys.argv = argv
+    runpy.run_path(str(ROOT / "benchmarks" / "env_throughput.py"), run_name="__main__")
+
+
+NOT_BUILT = {"teacher": 3, "student": 4, "eval": 5}  # subcommand -> the issue that builds it
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    if argv and argv[0] in NOT_BUILT:
+        raise SystemExit(
+            f"`train.py {argv[0]}` is not built yet (issue {NOT_BUILT[argv[0]]}); `python train.py` runs what exists."
+        )
+    cfg = Demo() if not argv else tyro.extras.subcommand_cli_from_dict({"demo": Demo, "bench": Bench}, args=argv)
+    if isinstance(cfg, Demo):
+        demo(cfg)
+    else:
+        bench(cfg)
+
+
+if __name__ == "__main__":
+    main()
