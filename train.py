@@ -1,7 +1,7 @@
 """lbc-quadruped command line.
 
     python train.py                 the demo (CPU, minutes): what exists of teacher -> student -> evaluation
-    python train.py teacher ...     PPO teacher on privileged observations          (issue 3, not yet built)
+    python train.py teacher ...     PPO teacher on privileged observations (--smoke: one CPU minute)
     python train.py student ...     DAgger student from a teacher checkpoint         (issue 4, not yet built)
     python train.py eval ...        CPU evaluation suite over terrain types          (issue 5, not yet built)
     python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)
@@ -69,7 +69,7 @@ def bench(cfg: Bench) -> None:
     runpy.run_path(str(ROOT / "benchmarks" / "env_throughput.py"), run_name="__main__")
 
 
-NOT_BUILT = {"teacher": 3, "student": 4, "eval": 5}  # subcommand -> the issue that builds it
+NOT_BUILT = {"student": 4, "eval": 5}  # subcommand -> the issue that builds it
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -79,9 +79,16 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(
             f"`train.py {argv[0]}` is not built yet (issue {NOT_BUILT[argv[0]]}); `python train.py` runs what exists."
         )
-    cfg = Demo() if not argv else tyro.extras.subcommand_cli_from_dict({"demo": Demo, "bench": Bench}, args=argv)
+    from teacher.config import TeacherRun
+
+    subcommands = {"demo": Demo, "teacher": TeacherRun, "bench": Bench}
+    cfg = Demo() if not argv else tyro.extras.subcommand_cli_from_dict(subcommands, args=argv)
     if isinstance(cfg, Demo):
         demo(cfg)
+    elif isinstance(cfg, TeacherRun):
+        from teacher.train import run
+
+        run(cfg)
     else:
         bench(cfg)
 

@@ -153,6 +153,7 @@ class Go1Env:
             "terrain_type": terrain_type,
             "terrain_level": level,
             "hfield": terrain_lib.to_elevation(heights, cfg.terrain.max_height).reshape(-1),
+            "map_key": k_map,  # the map is a pure function of (map_key, type, level): checkpoints store the key
             "dr": dr,
             "command": cmd,
             "last_action": zeros12,
@@ -298,6 +299,36 @@ class Go1Env:
             "episode/level": info["terrain_level"].astype(jnp.float32) * done_f,
         }
         return State(data=data, obs=next_obs, reward=reward, done=done_f, metrics=metrics, info=next_info)
+
+    # ------------------------------------------------------------------------------------------------
+    # Checkpointing: a batch of env states without the parts that can be recomputed
+
+    # mjx.Data fields that carry state from one step to the next; everything else is recomputed by mjx.step.
+    _DATA_STATE = ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "xfrc_applied", "time")
+
+    def essential_state(self, state: State) -> dict[str, Any]:
+        """What `restore_state` needs to continue a (batched) state exactly: no height maps, no derived data.
+
+        Height maps are regenerated from (map_key, terrain_type, terrain_level); of mjx.Data only the fields
+        the next step reads are kept. About 1 KB per env instead of ~100 KB.
+        """
+        info = {k: v for k, v in state.info.items() if k != "hfield"}
+        data = {k: getattr(state.data, k) for k in self._DATA_STATE}
+        return {"data": data, "obs": state.obs, "reward": state.reward, "done": state.done, "info": info}
+
+    def restore_state(self, saved: dict[str, Any]) -> State:
+        """Inverse of `essential_state` (batched; jit it)."""
+        t = self.cfg.terrain
+        info = dict(saved["info"])
+        heights = jax.vmap(lambda k, ty, lv: terrain_lib.generate(t, k, ty, lv))(
+            info["map_key"], info["terrain_type"], info["terrain_level"]
+        )
+        info["hfield"] = terrain_lib.to_elevation(heights, t.max_height).reshape(heights.shape[0], -1)
+        n = heights.shape[0]
+        data0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), self._data0)
+        data = data0.replace(**saved["data"])
+        metrics = {name: jnp.zeros(n) for name in self._metric_names()}
+        return State(data=data, obs=saved["obs"], reward=saved["reward"], done=saved["done"], metrics=metrics, info=info)
 
     # ------------------------------------------------------------------------------------------------
     # Pieces

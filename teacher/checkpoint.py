@@ -1,0 +1,195 @@
+"""Teacher checkpoints: a directory that rebuilds a pure, deterministic policy from its path alone.
+
+    config.json        format version, kind, the resolved TeacherRun (env, PPO and network configs)
+    obs_layout.json    names and sizes of every observation slice the teacher was trained on
+    params.msgpack     network weights and observation-normalizer statistics (flax serialization)
+    metrics.json       training summary at the time of the checkpoint
+    resume.msgpack     optimizer and env state for --resume (absent from exported checkpoints)
+
+Writes are atomic: the directory is written under a temporary name and renamed into place, and the run's
+`LATEST` pointer is replaced atomically, so an interrupted save leaves the previous checkpoint untouched.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pathlib
+import shutil
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import flax.serialization
+import jax
+import jax.numpy as jnp
+
+from envs import configio, observations, robot
+from envs.config import ConfigError
+from teacher import networks
+from teacher.config import TeacherRun
+
+FORMAT_VERSION = 1
+KIND = "teacher"
+FILES = ("config.json", "obs_layout.json", "params.msgpack")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint path is missing, incomplete, corrupt or of another kind/version; the message says which."""
+
+
+def describe() -> str:
+    return "a teacher checkpoint is a directory with " + ", ".join(FILES) + " written by `train.py teacher`"
+
+
+def _fsync_write(path: pathlib.Path, data: bytes) -> None:
+    with open(path, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def atomic_write(path: pathlib.Path, data: bytes) -> None:
+    """Write a file via a temporary name and rename (atomic on POSIX)."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    _fsync_write(tmp, data)
+    os.replace(tmp, path)
+
+
+def save(
+    path: pathlib.Path,
+    run: TeacherRun,
+    params: networks.TeacherParams,
+    metrics: dict[str, Any],
+    resume: dict[str, Any] | None = None,
+) -> pathlib.Path:
+    """Write a checkpoint directory atomically (it must not exist yet)."""
+    path = pathlib.Path(path)
+    if path.exists():
+        raise CheckpointError(f"{path} already exists; checkpoints are never overwritten")
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        config = {"format_version": FORMAT_VERSION, "kind": KIND, "run": configio.to_dict(run)}
+        _fsync_write(tmp / "config.json", json.dumps(config, indent=1).encode())
+        layout = {k: [[n, s] for n, s in v] for k, v in observations.layout(run.env).items()}
+        _fsync_write(tmp / "obs_layout.json", json.dumps(layout, indent=1).encode())
+        _fsync_write(tmp / "params.msgpack", flax.serialization.to_bytes(jax.device_get(params)))
+        _fsync_write(tmp / "metrics.json", json.dumps(metrics, indent=1, default=float).encode())
+        if resume is not None:
+            _fsync_write(tmp / "resume.msgpack", flax.serialization.to_bytes(jax.device_get(resume)))
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return path
+
+
+def read_config(path: pathlib.Path) -> tuple[TeacherRun, dict[str, list[tuple[str, int]]]]:
+    """The run config and the observation layout stored in a checkpoint, with clear errors."""
+    path = pathlib.Path(path)
+    if not path.is_dir():
+        raise CheckpointError(f"no checkpoint at {path}: {describe()}")
+    missing = [f for f in FILES if not (path / f).is_file()]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} is incomplete (missing {', '.join(missing)}): {describe()}")
+    try:
+        config = json.loads((path / "config.json").read_text())
+        layout = json.loads((path / "obs_layout.json").read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise CheckpointError(f"checkpoint {path} has an unreadable JSON file ({e}); re-export or retrain it") from e
+    if config.get("kind") != KIND:
+        raise CheckpointError(f"{path} holds a {config.get('kind')!r} checkpoint, not a teacher: {describe()}")
+    if config.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path} has checkpoint format version {config.get('format_version')}; this code reads version "
+            f"{FORMAT_VERSION}. Retrain, or use the lbc-quadruped release that wrote it"
+        )
+    try:
+        run = configio.from_dict(TeacherRun, config["run"], "run")
+    except (ConfigError, TypeError, KeyError) as e:
+        raise CheckpointError(f"checkpoint {path} has a config this code cannot read: {e}") from e
+    return run, {k: [(n, int(s)) for n, s in v] for k, v in layout.items()}
+
+
+def template(run: TeacherRun) -> tuple[networks.ActorCritic, networks.TeacherParams]:
+    """The network and a params pytree of the right structure for `run` (for deserialization)."""
+    sizes = observations.sizes(run.env)
+    net = networks.make_network(run.network, sizes["proprio"], robot.NUM_JOINTS)
+    params = networks.init_params(net, jax.random.PRNGKey(0), sizes["privileged"])
+    return net, params
+
+
+def read_params(path: pathlib.Path, run: TeacherRun) -> networks.TeacherParams:
+    """Deserialize params.msgpack against the config's network shape."""
+    _, tmpl = template(run)
+    try:
+        return flax.serialization.from_bytes(tmpl, (pathlib.Path(path) / "params.msgpack").read_bytes())
+    except Exception as e:  # msgpack/flax raise many types for truncated or foreign files
+        raise CheckpointError(
+            f"checkpoint {path}: params.msgpack is corrupt or does not match its config.json ({type(e).__name__}: "
+            f"{e}); re-export or retrain it"
+        ) from e
+
+
+@dataclass(frozen=True)
+class Teacher:
+    """A loaded teacher: pure functions of a raw `obs["privileged"]` batch [..., obs] (normalization inside)."""
+
+    run: TeacherRun
+    layout: dict[str, list[tuple[str, int]]]
+    params: networks.TeacherParams
+    policy: Callable[[jax.Array], jax.Array]  # deterministic action (the Gaussian's mean)
+    latent: Callable[[jax.Array], jax.Array]  # z
+    policy_params: Callable[[networks.TeacherParams, jax.Array], tuple[jax.Array, jax.Array]]  # (action, z)
+
+
+def make_inference(net: networks.ActorCritic) -> Callable[[networks.TeacherParams, jax.Array], tuple[jax.Array, jax.Array]]:
+    """(params, raw privileged obs) -> (deterministic action, latent)."""
+
+    def infer(params: networks.TeacherParams, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        x = networks.normalize(params, obs)
+        mean, _ = net.apply(params.network, x, method=networks.ActorCritic.act)
+        z = net.apply(params.network, x, method=networks.ActorCritic.latent)
+        return mean, z
+
+    return infer
+
+
+def load_teacher(path: str | pathlib.Path) -> Teacher:
+    """Rebuild the teacher from its checkpoint directory alone."""
+    path = pathlib.Path(path)
+    run, layout = read_config(path)
+    params = jax.tree.map(jnp.asarray, read_params(path, run))
+    net, _ = template(run)
+    infer = make_inference(net)
+    return Teacher(
+        run=run,
+        layout=layout,
+        params=params,
+        policy=jax.jit(lambda obs: infer(params, obs)[0]),
+        latent=jax.jit(lambda obs: infer(params, obs)[1]),
+        policy_params=infer,
+    )
+
+
+def latest(run_dir: pathlib.Path) -> pathlib.Path | None:
+    """The checkpoint the run's LATEST file points to, if any."""
+    pointer = pathlib.Path(run_dir) / "LATEST"
+    if not pointer.is_file():
+        return None
+    target = pathlib.Path(run_dir) / pointer.read_text().strip()
+    return target if target.is_dir() else None
+
+
+def read_resume(path: pathlib.Path, target: dict[str, Any]) -> dict[str, Any]:
+    """Deserialize resume.msgpack against a template pytree."""
+    f = pathlib.Path(path) / "resume.msgpack"
+    if not f.is_file():
+        raise CheckpointError(f"checkpoint {path} has no resume.msgpack (an exported checkpoint cannot be resumed)")
+    try:
+        return flax.serialization.from_bytes(target, f.read_bytes())
+    except Exception as e:
+        raise CheckpointError(f"checkpoint {path}: resume.msgpack is corrupt ({type(e).__name__}: {e})") from e

@@ -1,0 +1,354 @@
+"""PPO for the privileged teacher: pure, jit-compiled updates driven by one thin impure loop.
+
+`make_train(env, run)` returns pure `init(key) -> (TrainState, env State)` and
+`update(TrainState, env State, key) -> (TrainState, env State, metrics)`; one update is
+
+    COLLECT      lax.scan of unroll_length vectorised env steps (policy sampled on normalized obs)
+    ADVANTAGES   GAE, bootstrapping time-outs from V(terminal obs) (teacher/losses.py)
+    NORMALIZER   running statistics updated with the rollout's raw observations
+    UPDATE       lax.scan over epochs of lax.scan over minibatches, adaptive learning rate by KL
+
+`run(cfg)` is the only function with side effects (logging, progress bar, checkpoints, timing); it is NOT
+jittable.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import pathlib
+import time
+from collections.abc import Callable
+from typing import Any
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import optax
+from brax.training.acme import running_statistics
+
+import envs
+from envs import configio, curriculum
+from teacher import checkpoint, losses, networks
+from teacher.config import TeacherRun, smoke, validate
+
+
+@flax.struct.dataclass
+class TrainState:
+    """Everything that changes during training (besides the env state)."""
+
+    params: networks.TeacherParams
+    opt_state: optax.OptState
+    learning_rate: jax.Array
+    env_steps: jax.Array  # int32: total env steps so far
+    updates: jax.Array  # int32: updates done
+
+
+@flax.struct.dataclass
+class Transition:
+    """One vectorised env step, as stored for the update [B, ...] (stacked to [T, B, ...] by the scan)."""
+
+    obs: jax.Array  # normalized privileged obs
+    raw_obs: jax.Array  # raw privileged obs (for the normalizer)
+    action: jax.Array
+    log_prob: jax.Array
+    mean: jax.Array
+    log_std: jax.Array
+    value: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    truncation: jax.Array
+    terminal_value: jax.Array
+
+
+def make_optimizer(run: TeacherRun) -> optax.GradientTransformation:
+    """Adam with global-norm clipping; the learning rate is a hyperparameter we set every minibatch."""
+    p = run.ppo
+    return optax.inject_hyperparams(
+        lambda learning_rate: optax.chain(optax.clip_by_global_norm(p.max_grad_norm), optax.adam(learning_rate))
+    )(learning_rate=p.learning_rate)
+
+
+def adapt_learning_rate(lr: jax.Array, kl: jax.Array, desired_kl: float) -> jax.Array:
+    """rsl_rl's rule: /1.5 when KL > 2 desired, x1.5 when KL < desired / 2, kept in [1e-5, 1e-2]."""
+    lr = jnp.where(kl > 2.0 * desired_kl, lr / 1.5, jnp.where(kl < 0.5 * desired_kl, lr * 1.5, lr))
+    return jnp.clip(lr, 1e-5, 1e-2)
+
+
+def summarize_rollout(metrics: dict[str, jax.Array], dones: jax.Array, rewards: jax.Array) -> dict[str, jax.Array]:
+    """Per-step metrics averaged over [T, B]; episode metrics averaged over the episodes that ended."""
+    n_done = jnp.sum(dones)
+    out = {"env/reward_per_step": jnp.mean(rewards), "env/episodes": n_done}
+    for k, v in metrics.items():
+        if k.startswith("episode/"):
+            out[k] = jnp.sum(v * dones) / jnp.maximum(n_done, 1.0)
+        else:
+            out[k] = jnp.mean(v)
+    return out
+
+
+def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
+    """Pure init and update functions for `run` on `env` (config closed over: compile-time constants)."""
+    p = run.ppo
+    sizes = env.obs_sizes
+    net = networks.make_network(run.network, sizes["proprio"], env.action_size)
+    optimizer = make_optimizer(run)
+    reset = jax.vmap(env.reset)
+    step = jax.vmap(env.step)
+    minibatch = run.batch_size // p.num_minibatches
+
+    def init(key: jax.Array) -> tuple[TrainState, envs.State]:
+        k_net, k_env = jax.random.split(key)
+        params = networks.init_params(net, k_net, sizes["privileged"])
+        env_state = reset(jax.random.split(k_env, p.num_envs))
+        # Seed the normalizer with the first observations so the first rollout is not on raw scales.
+        params = params.replace(
+            normalizer=running_statistics.update(params.normalizer, env_state.obs["privileged"])
+        )
+        ts = TrainState(
+            params=params,
+            opt_state=optimizer.init(params.network),
+            learning_rate=jnp.float32(p.learning_rate),
+            env_steps=jnp.int32(0),
+            updates=jnp.int32(0),
+        )
+        return ts, env_state
+
+    def policy_step(params: networks.TeacherParams, env_state: envs.State, key: jax.Array):
+        raw = env_state.obs["privileged"]
+        obs = networks.normalize(params, raw)
+        mean, log_std, value, _ = net.apply(params.network, obs)
+        action = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
+        next_state = step(env_state, action)
+        terminal = networks.normalize(params, next_state.info["terminal_obs"]["privileged"])
+        terminal_value = net.apply(params.network, terminal, method=networks.ActorCritic.value)
+        transition = Transition(
+            obs=obs,
+            raw_obs=raw,
+            action=action,
+            log_prob=networks.gaussian_log_prob(mean, log_std, action),
+            mean=mean,
+            log_std=log_std,
+            value=value,
+            reward=next_state.reward * p.reward_scale,
+            done=next_state.done,
+            truncation=next_state.info["truncation"],
+            terminal_value=terminal_value,
+        )
+        return next_state, transition
+
+    def loss_fn(weights: dict, batch: losses.Batch) -> tuple[jax.Array, dict[str, jax.Array]]:
+        mean, log_std, value, _ = net.apply(weights, batch.obs)
+        log_prob = networks.gaussian_log_prob(mean, log_std, batch.action)
+        entropy = networks.gaussian_entropy(log_std)
+        loss, metrics = losses.ppo_loss(
+            log_prob, value, entropy, batch, p.clip_epsilon, p.value_clip, p.value_coef, p.entropy_coef
+        )
+        kl = jnp.mean(networks.gaussian_kl(batch.old_mean, batch.old_log_std, mean, log_std))
+        return loss, {**metrics, "loss/kl": kl}
+
+    def sgd_step(carry: tuple, batch: losses.Batch) -> tuple[tuple, dict[str, jax.Array]]:
+        weights, opt_state, lr = carry
+        (_, metrics), grads = jax.value_and_grad(loss_fn, has_aux=True)(weights, batch)
+        if p.adaptive_lr:
+            lr = adapt_learning_rate(lr, metrics["loss/kl"], p.desired_kl)
+        opt_state.hyperparams["learning_rate"] = lr
+        updates, opt_state = optimizer.update(grads, opt_state, weights)
+        weights = optax.apply_updates(weights, updates)
+        return (weights, opt_state, lr), {**metrics, "optim/grad_norm": optax.global_norm(grads)}
+
+    def update(ts: TrainState, env_state: envs.State, key: jax.Array):
+        k_roll, k_perm = jax.random.split(key)
+
+        # COLLECT TRAJECTORIES
+        def body(state: envs.State, k: jax.Array):
+            next_state, tr = policy_step(ts.params, state, k)
+            return next_state, (tr, next_state.metrics)
+
+        env_state, (traj, env_metrics) = jax.lax.scan(body, env_state, jax.random.split(k_roll, p.unroll_length))
+
+        # CALCULATE ADVANTAGES
+        last_obs = networks.normalize(ts.params, env_state.obs["privileged"])
+        last_value = net.apply(ts.params.network, last_obs, method=networks.ActorCritic.value)
+        next_values = jnp.concatenate([traj.value[1:], last_value[None]], axis=0)
+        advantages, targets = losses.compute_gae(
+            traj.reward, traj.value, next_values, traj.done, traj.truncation, traj.terminal_value,
+            p.discount, p.gae_lambda,
+        )
+
+        # UPDATE NETWORK: epochs x minibatches over the flattened batch
+        flat = lambda x: x.reshape((run.batch_size, *x.shape[2:]))  # noqa: E731
+        data = losses.Batch(
+            obs=flat(traj.obs), action=flat(traj.action), log_prob=flat(traj.log_prob), old_mean=flat(traj.mean),
+            old_log_std=flat(traj.log_std), value=flat(traj.value), advantage=flat(advantages), target=flat(targets),
+        )
+
+        def epoch(carry: tuple, k: jax.Array):
+            perm = jax.random.permutation(k, run.batch_size)
+            shuffled = jax.tree.map(lambda x: x[perm].reshape((p.num_minibatches, minibatch, *x.shape[1:])), data)
+            return jax.lax.scan(sgd_step, carry, shuffled)
+
+        carry = (ts.params.network, ts.opt_state, ts.learning_rate)
+        (weights, opt_state, lr), sgd_metrics = jax.lax.scan(epoch, carry, jax.random.split(k_perm, p.num_epochs))
+
+        # UPDATE NORMALIZER (for the next rollout; this update used the statistics it collected with)
+        normalizer = running_statistics.update(ts.params.normalizer, flat(traj.raw_obs))
+        ts = TrainState(
+            params=networks.TeacherParams(network=weights, normalizer=normalizer),
+            opt_state=opt_state,
+            learning_rate=lr,
+            env_steps=ts.env_steps + run.batch_size,
+            updates=ts.updates + 1,
+        )
+        metrics = {
+            **summarize_rollout(env_metrics, traj.done, traj.reward),
+            **jax.tree.map(jnp.mean, sgd_metrics),
+            "optim/learning_rate": lr,
+            "policy/std": jnp.mean(jnp.exp(traj.log_std)),
+            "value/mean": jnp.mean(traj.value),
+        }
+        return ts, env_state, metrics
+
+    return init, update
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The impure loop
+
+
+class MetricsLog:
+    """CSV (one row per logged update, columns fixed by the first row) and TensorBoard, side by side."""
+
+    def __init__(self, run_dir: pathlib.Path, resume: bool) -> None:
+        from tensorboardX import SummaryWriter
+
+        self.csv_path = run_dir / "metrics.csv"
+        self.columns: list[str] | None = None
+        if resume and self.csv_path.is_file():
+            with open(self.csv_path) as f:
+                self.columns = next(csv.reader(f), None)
+        elif self.csv_path.exists():
+            self.csv_path.unlink()
+        self.tb = SummaryWriter(str(run_dir / "tb"))
+
+    def write(self, row: dict[str, float]) -> None:
+        if self.columns is None:
+            self.columns = list(row)
+            with open(self.csv_path, "w", newline="") as f:
+                csv.writer(f).writerow(self.columns)
+        with open(self.csv_path, "a", newline="") as f:
+            csv.writer(f).writerow([row.get(c, "") for c in self.columns])
+        step = int(row["env_steps"])
+        for k, v in row.items():
+            if k != "env_steps":
+                self.tb.add_scalar(k, v, step)
+        self.tb.flush()
+
+
+def resolve(run: TeacherRun) -> TeacherRun:
+    """Apply the --smoke preset and validate."""
+    return validate(smoke(run) if run.smoke else run)
+
+
+def _resume_template(ts: TrainState, env_state: envs.State, env: envs.Go1Env) -> dict[str, Any]:
+    return {"train_state": ts, "env_state": env.essential_state(env_state), "key": jax.random.PRNGKey(0)}
+
+
+def run(cfg: TeacherRun) -> pathlib.Path:
+    """Train a teacher; returns the final checkpoint's path. NOT a pure function."""
+    cfg = resolve(cfg)
+    run_dir = pathlib.Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    env = envs.Go1Env(cfg.env)
+    init, update = make_train(env, cfg)
+    init_jit = jax.jit(init)
+    update_jit = jax.jit(update, donate_argnums=(0, 1))
+
+    key = jax.random.PRNGKey(cfg.seed)
+    key, k_init = jax.random.split(key)
+    t_start = time.perf_counter()
+    ts, env_state = init_jit(k_init)
+    start_updates, wall_offset = 0, 0.0
+    if cfg.resume:
+        ckpt = checkpoint.latest(run_dir)
+        if ckpt is None:
+            raise SystemExit(f"--resume: no checkpoint in {run_dir} (its LATEST file names the newest)")
+        saved_run, _ = checkpoint.read_config(ckpt)
+        if configio.to_dict(dataclasses.replace(saved_run, resume=True, max_minutes=0.0, total_steps=0)) != (
+            configio.to_dict(dataclasses.replace(cfg, resume=True, max_minutes=0.0, total_steps=0))
+        ):
+            raise SystemExit(f"--resume: the config differs from the one saved in {ckpt}; resume with the same flags")
+        saved = checkpoint.read_resume(ckpt, _resume_template(ts, env_state, env))
+        ts, key = saved["train_state"], saved["key"]
+        env_state = jax.jit(env.restore_state)(saved["env_state"])
+        start_updates = int(ts.updates)
+        wall_offset = float(json.loads((ckpt / "metrics.json").read_text()).get("wall_clock_s", 0.0))
+        print(f"resumed from {ckpt} at update {start_updates} ({int(ts.env_steps):,} env steps)")
+
+    log = MetricsLog(run_dir, resume=cfg.resume)
+    from tqdm import tqdm
+
+    bar = tqdm(total=cfg.num_updates, initial=start_updates, desc="teacher", unit="update")
+    last_log_time, last_log_steps = time.perf_counter(), int(ts.env_steps)
+    summary: dict[str, float] = {}
+    ckpt_path = checkpoint.latest(run_dir)
+    first_update_s = None
+    for i in range(start_updates, cfg.num_updates):
+        key, k_update = jax.random.split(key)
+        ts, env_state, metrics = update_jit(ts, env_state, k_update)
+        if first_update_s is None:
+            jax.block_until_ready(metrics)
+            first_update_s = time.perf_counter() - t_start
+        done_updates = i + 1
+        is_last = done_updates == cfg.num_updates
+        out_of_time = cfg.max_minutes > 0 and (time.perf_counter() - t_start) / 60 >= cfg.max_minutes
+        if done_updates % cfg.log_every == 0 or is_last or out_of_time:
+            metrics = jax.device_get(metrics)
+            now, steps = time.perf_counter(), int(ts.env_steps)
+            sps = (steps - last_log_steps) / max(now - last_log_time, 1e-9)
+            last_log_time, last_log_steps = now, steps
+            levels = curriculum.summary(env_state.info["terrain_type"], env_state.info["terrain_level"],
+                                        cfg.env.terrain.num_levels)
+            summary = {
+                "env_steps": steps, "update": done_updates, "wall_clock_s": wall_offset + now - t_start,
+                "env_steps_per_s": sps, **{k: float(v) for k, v in metrics.items()}, **levels,
+            }
+            if not all(math.isfinite(v) for v in summary.values()):
+                bad = sorted(k for k, v in summary.items() if not math.isfinite(v))
+                raise FloatingPointError(
+                    f"non-finite training metrics at update {done_updates} ({', '.join(bad[:5])}); the last good "
+                    f"checkpoint is {ckpt_path}"
+                )
+            log.write(summary)
+            bar.set_postfix(
+                sps=f"{sps:,.0f}", reward=f"{summary['episode/return']:.2f}",
+                level=f"{levels['curriculum/mean_level']:.2f}",
+            )
+        bar.update(1)
+        if done_updates % cfg.checkpoint_every == 0 or is_last or out_of_time:
+            ckpt_path = save_checkpoint(run_dir, cfg, ts, env_state, env, key, summary, first_update_s)
+        if out_of_time:
+            print(f"\nstopped after {cfg.max_minutes} min at update {done_updates}; continue with --resume")
+            break
+    bar.close()
+    print(json.dumps({k: summary[k] for k in summary if k.startswith(("episode/", "curriculum/mean", "env_steps"))},
+                     indent=1))
+    return ckpt_path
+
+
+def save_checkpoint(
+    run_dir: pathlib.Path, cfg: TeacherRun, ts: TrainState, env_state: envs.State, env: envs.Go1Env,
+    key: jax.Array, summary: dict[str, float], first_update_s: float | None,
+) -> pathlib.Path:
+    """Write checkpoint_<update>/ and point LATEST at it (both atomically)."""
+    name = f"checkpoint_{int(ts.updates):06d}"
+    metrics = {**summary, "compile_and_first_update_s": first_update_s}
+    resume = {"train_state": ts, "env_state": env.essential_state(env_state), "key": key}
+    path = run_dir / name
+    if not path.exists():
+        checkpoint.save(path, cfg, ts.params, metrics, resume=resume)
+    checkpoint.atomic_write(run_dir / "LATEST", name.encode())
+    return path
+
