@@ -22,16 +22,18 @@ from teacher.config import NetworkConfig
 
 
 class MLP(nn.Module):
-    """ELU MLP (legged_gym's activation) with a linear output layer."""
+    """ELU MLP (legged_gym's activation) with a linear output layer scaled by `out_scale` at init."""
 
     hidden: Sequence[int]
     out: int
+    out_scale: float = 1.0
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         for h in self.hidden:
             x = nn.elu(nn.Dense(h)(x))
-        return nn.Dense(self.out)(x)
+        init = nn.initializers.variance_scaling(self.out_scale**2, "fan_in", "truncated_normal")
+        return nn.Dense(self.out, kernel_init=init)(x)
 
 
 class ActorCritic(nn.Module):
@@ -44,7 +46,8 @@ class ActorCritic(nn.Module):
     def setup(self) -> None:
         c = self.cfg
         self.encoder = MLP(c.encoder_hidden, c.latent_size)
-        self.policy = MLP(c.policy_hidden, self.action_size)
+        # A small output layer starts the policy near the standing pose (cleanrl's 0.01 actor-head init).
+        self.policy = MLP(c.policy_hidden, self.action_size, out_scale=0.01)
         self.critic = MLP(c.critic_hidden, 1)
         self.log_std = self.param("log_std", lambda _: jnp.full(self.action_size, math.log(c.init_std), jnp.float32))
 

@@ -48,19 +48,15 @@ class TrainState:
 
 @flax.struct.dataclass
 class Transition:
-    """One vectorised env step, as stored for the update [B, ...] (stacked to [T, B, ...] by the scan)."""
+    """One vectorised env step as collected [B, ...] (stacked to [T, B, ...] by the scan): raw observations,
+    so the update can normalize them with statistics that include this rollout."""
 
-    obs: jax.Array  # normalized privileged obs
-    raw_obs: jax.Array  # raw privileged obs (for the normalizer)
+    obs: jax.Array  # raw privileged obs the action was taken in
+    terminal_obs: jax.Array  # raw privileged obs at the end of an episode that ended at this step
     action: jax.Array
-    log_prob: jax.Array
-    mean: jax.Array
-    log_std: jax.Array
-    value: jax.Array
     reward: jax.Array
     done: jax.Array
     truncation: jax.Array
-    terminal_value: jax.Array
 
 
 def make_optimizer(run: TeacherRun) -> optax.GradientTransformation:
@@ -103,10 +99,6 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
         k_net, k_env = jax.random.split(key)
         params = networks.init_params(net, k_net, sizes["privileged"])
         env_state = reset(jax.random.split(k_env, p.num_envs))
-        # Seed the normalizer with the first observations so the first rollout is not on raw scales.
-        params = params.replace(
-            normalizer=running_statistics.update(params.normalizer, env_state.obs["privileged"])
-        )
         ts = TrainState(
             params=params,
             opt_state=optimizer.init(params.network),
@@ -118,24 +110,16 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
 
     def policy_step(params: networks.TeacherParams, env_state: envs.State, key: jax.Array):
         raw = env_state.obs["privileged"]
-        obs = networks.normalize(params, raw)
-        mean, log_std, value, _ = net.apply(params.network, obs)
+        mean, log_std = net.apply(params.network, networks.normalize(params, raw), method=networks.ActorCritic.act)
         action = mean + jnp.exp(log_std) * jax.random.normal(key, mean.shape)
         next_state = step(env_state, action)
-        terminal = networks.normalize(params, next_state.info["terminal_obs"]["privileged"])
-        terminal_value = net.apply(params.network, terminal, method=networks.ActorCritic.value)
         transition = Transition(
-            obs=obs,
-            raw_obs=raw,
+            obs=raw,
+            terminal_obs=next_state.info["terminal_obs"]["privileged"],
             action=action,
-            log_prob=networks.gaussian_log_prob(mean, log_std, action),
-            mean=mean,
-            log_std=log_std,
-            value=value,
             reward=next_state.reward * p.reward_scale,
             done=next_state.done,
             truncation=next_state.info["truncation"],
-            terminal_value=terminal_value,
         )
         return next_state, transition
 
@@ -169,20 +153,30 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
 
         env_state, (traj, env_metrics) = jax.lax.scan(body, env_state, jax.random.split(k_roll, p.unroll_length))
 
+        # UPDATE NORMALIZER with this rollout, then evaluate the pre-update networks under it: the "old"
+        # policy of the ratio and the values of GAE then see exactly the inputs the update trains on.
+        flat = lambda x: x.reshape((run.batch_size, *x.shape[2:]))  # noqa: E731
+        normalizer = running_statistics.update(ts.params.normalizer, flat(traj.obs), std_min_value=1e-3)
+        params = ts.params.replace(normalizer=normalizer)
+        obs = networks.normalize(params, traj.obs)
+        mean, log_std, value, _ = net.apply(params.network, obs)
+        value_of = lambda raw: net.apply(  # noqa: E731
+            params.network, networks.normalize(params, raw), method=networks.ActorCritic.value
+        )
+        last_value = value_of(env_state.obs["privileged"])
+
         # CALCULATE ADVANTAGES
-        last_obs = networks.normalize(ts.params, env_state.obs["privileged"])
-        last_value = net.apply(ts.params.network, last_obs, method=networks.ActorCritic.value)
-        next_values = jnp.concatenate([traj.value[1:], last_value[None]], axis=0)
+        next_values = jnp.concatenate([value[1:], last_value[None]], axis=0)
         advantages, targets = losses.compute_gae(
-            traj.reward, traj.value, next_values, traj.done, traj.truncation, traj.terminal_value,
+            traj.reward, value, next_values, traj.done, traj.truncation, value_of(traj.terminal_obs),
             p.discount, p.gae_lambda,
         )
 
         # UPDATE NETWORK: epochs x minibatches over the flattened batch
-        flat = lambda x: x.reshape((run.batch_size, *x.shape[2:]))  # noqa: E731
         data = losses.Batch(
-            obs=flat(traj.obs), action=flat(traj.action), log_prob=flat(traj.log_prob), old_mean=flat(traj.mean),
-            old_log_std=flat(traj.log_std), value=flat(traj.value), advantage=flat(advantages), target=flat(targets),
+            obs=flat(obs), action=flat(traj.action),
+            log_prob=flat(networks.gaussian_log_prob(mean, log_std, traj.action)), old_mean=flat(mean),
+            old_log_std=flat(log_std), value=flat(value), advantage=flat(advantages), target=flat(targets),
         )
 
         def epoch(carry: tuple, k: jax.Array):
@@ -193,8 +187,6 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
         carry = (ts.params.network, ts.opt_state, ts.learning_rate)
         (weights, opt_state, lr), sgd_metrics = jax.lax.scan(epoch, carry, jax.random.split(k_perm, p.num_epochs))
 
-        # UPDATE NORMALIZER (for the next rollout; this update used the statistics it collected with)
-        normalizer = running_statistics.update(ts.params.normalizer, flat(traj.raw_obs))
         ts = TrainState(
             params=networks.TeacherParams(network=weights, normalizer=normalizer),
             opt_state=opt_state,
@@ -206,8 +198,8 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
             **summarize_rollout(env_metrics, traj.done, traj.reward),
             **jax.tree.map(jnp.mean, sgd_metrics),
             "optim/learning_rate": lr,
-            "policy/std": jnp.mean(jnp.exp(traj.log_std)),
-            "value/mean": jnp.mean(traj.value),
+            "policy/std": jnp.mean(jnp.exp(log_std)),
+            "value/mean": jnp.mean(value),
         }
         return ts, env_state, metrics
 
