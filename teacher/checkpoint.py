@@ -165,12 +165,15 @@ def load_teacher(path: str | pathlib.Path) -> Teacher:
     params = jax.tree.map(jnp.asarray, read_params(path, run))
     net, _ = template(run)
     infer = make_inference(net)
+    # Params are an argument, not a closed-over constant: XLA may fold constants into a different (last-bit)
+    # result, and the same compiled function then serves every caller.
+    infer_jit = jax.jit(infer)
     return Teacher(
         run=run,
         layout=layout,
         params=params,
-        policy=jax.jit(lambda obs: infer(params, obs)[0]),
-        latent=jax.jit(lambda obs: infer(params, obs)[1]),
+        policy=lambda obs: infer_jit(params, obs)[0],
+        latent=lambda obs: infer_jit(params, obs)[1],
         policy_params=infer,
     )
 

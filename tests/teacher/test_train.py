@@ -1,0 +1,146 @@
+"""PPO training: learns on a tiny env, normalizer statistics, determinism, checkpoints, the CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from brax.training.acme import running_statistics, specs
+
+import envs
+from envs.toy import ToyEnv
+from teacher import checkpoint, networks
+from teacher.config import NetworkConfig, PPOConfig, TeacherRun, validate
+from teacher.train import make_train
+
+ROOT = pathlib.Path(__file__).parents[2]
+
+
+def toy_run(**ppo: float) -> TeacherRun:
+    p = PPOConfig(num_envs=64, unroll_length=16, num_epochs=4, num_minibatches=4, learning_rate=3e-3,
+                  entropy_coef=0.0, **ppo)
+    net = NetworkConfig(encoder_hidden=(32,), latent_size=8, policy_hidden=(64,), critic_hidden=(64,), init_std=0.5)
+    return TeacherRun(env=envs.smoke(), ppo=p, network=net)
+
+
+def train_toy(updates: int, seed: int = 0, **ppo: float) -> tuple:
+    env = ToyEnv()
+    init, update = make_train(env, toy_run(**ppo))
+    ts, es = jax.jit(init)(jax.random.PRNGKey(seed))
+    update = jax.jit(update)
+    history = []
+    for i in range(updates):
+        ts, es, m = update(ts, es, jax.random.PRNGKey(1000 * seed + i))
+        history.append(float(m["env/reward_per_step"]))
+    return ts, history
+
+
+def deterministic_mse(params: networks.TeacherParams) -> float:
+    """Squared error of the policy's mean action on fresh toy episodes."""
+    env = ToyEnv()
+    states = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(123), 256))
+    net = networks.make_network(toy_run().network, env.proprio_size, env.action_size)
+    action, _ = checkpoint.make_inference(net)(params, states.obs["privileged"])
+    return float(jnp.mean(jnp.square(action - states.info["target"])))
+
+
+def test_ppo_learns_the_toy_task() -> None:
+    """Reward 1 - MSE(action, hidden target), the target visible only to the privileged encoder."""
+    ts0, _ = train_toy(0)
+    ts, history = train_toy(60)
+    assert deterministic_mse(ts0.params) > 0.25  # E[target^2] = 1/3 for a policy that outputs ~0
+    assert deterministic_mse(ts.params) < 0.08  # 60 updates of 1k steps; a 4x cut of the error
+    assert np.mean(history[-5:]) > history[0] + 0.3
+
+
+def test_same_seed_same_params_after_two_updates() -> None:
+    a, _ = train_toy(2, seed=3)
+    b, _ = train_toy(2, seed=3)
+    c, _ = train_toy(2, seed=4)
+    for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert any(not np.array_equal(np.asarray(x), np.asarray(y))
+               for x, y in zip(jax.tree.leaves(a.params.network), jax.tree.leaves(c.params.network)))
+
+
+def test_normalizer_statistics() -> None:
+    rng = np.random.default_rng(0)
+    x = rng.normal(3.0, 2.0, (4000, 5)).astype(np.float32)
+    state = running_statistics.init_state(specs.Array((5,), jnp.float32))
+    for chunk in np.split(x, 4):
+        state = running_statistics.update(state, jnp.asarray(chunk), std_min_value=1e-3)
+    np.testing.assert_allclose(np.asarray(state.mean), x.mean(0), rtol=1e-4)
+    np.testing.assert_allclose(np.asarray(state.std), x.std(0), rtol=1e-3)
+    params = networks.TeacherParams(network={}, normalizer=state)
+    z = np.asarray(networks.normalize(params, jnp.asarray(x)))
+    np.testing.assert_allclose(z.mean(0), 0.0, atol=1e-3)
+    assert np.abs(networks.normalize(params, jnp.full((1, 5), 1e6))).max() == 5.0  # clipped
+
+
+def test_checkpoint_round_trip_gives_identical_actions(tmp_path: pathlib.Path) -> None:
+    run = validate(dataclasses.replace(toy_run(), network=NetworkConfig(encoder_hidden=(16,), policy_hidden=(16,),
+                                                                          critic_hidden=(16,))))
+    net, params = checkpoint.template(run)
+    perturbed = jax.tree.map(lambda x: x + 0.01 * jnp.arange(x.size, dtype=x.dtype).reshape(x.shape) / x.size,
+                             params.network)
+    params = params.replace(network=perturbed)
+    path = checkpoint.save(tmp_path / "ckpt", run, params, {"note": 1.0})
+    teacher = checkpoint.load_teacher(path)
+    obs = jax.random.normal(jax.random.PRNGKey(0), (7, envs.observations.sizes(run.env)["privileged"]))
+    expected, z = jax.jit(checkpoint.make_inference(net))(params, obs)
+    np.testing.assert_array_equal(np.asarray(teacher.policy(obs)), np.asarray(expected))
+    np.testing.assert_array_equal(np.asarray(teacher.latent(obs)), np.asarray(z))
+    assert teacher.layout["privileged"] == list(envs.observations.layout(run.env)["privileged"])
+    with pytest.raises(checkpoint.CheckpointError, match="already exists"):
+        checkpoint.save(path, run, params, {})
+
+
+def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path: pathlib.Path) -> None:
+    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint at .*config.json"):
+        checkpoint.load_teacher(tmp_path / "nope")
+    run = validate(toy_run())
+    _, params = checkpoint.template(run)
+    path = checkpoint.save(tmp_path / "ckpt", run, params, {})
+    data = (path / "params.msgpack").read_bytes()
+    (path / "params.msgpack").write_bytes(data[: len(data) // 2])
+    with pytest.raises(checkpoint.CheckpointError, match="params.msgpack is corrupt"):
+        checkpoint.load_teacher(path)
+    cfg = json.loads((path / "config.json").read_text())
+    (path / "config.json").write_text(json.dumps({**cfg, "format_version": 99}))
+    with pytest.raises(checkpoint.CheckpointError, match="format version 99"):
+        checkpoint.load_teacher(path)
+    (path / "config.json").unlink()
+    with pytest.raises(checkpoint.CheckpointError, match="missing config.json"):
+        checkpoint.load_teacher(path)
+
+
+def test_invalid_ppo_config_names_the_field() -> None:
+    bad = dataclasses.replace(TeacherRun(), ppo=dataclasses.replace(PPOConfig(), num_envs=10, num_minibatches=7))
+    with pytest.raises(envs.ConfigError, match="ppo.num_minibatches"):
+        validate(bad)
+    with pytest.raises(envs.ConfigError, match="ppo.num_envs"):
+        validate(dataclasses.replace(TeacherRun(), ppo=dataclasses.replace(PPOConfig(), num_envs=0)))
+
+
+@pytest.mark.slow
+def test_cli_smoke_trains_checkpoints_and_resumes(tmp_path: pathlib.Path) -> None:
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    cmd = [sys.executable, str(ROOT / "train.py"), "teacher", "--smoke", "--run-dir", str(tmp_path)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    latest = checkpoint.latest(tmp_path)
+    assert latest is not None and latest.name == "checkpoint_000002"
+    assert (tmp_path / "metrics.csv").read_text().count("\n") == 3  # header + 2 updates
+    teacher = checkpoint.load_teacher(latest)
+    assert teacher.policy(jnp.zeros((1, 266))).shape == (1, 12)
+    out = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=600, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "resumed from" in out.stdout
