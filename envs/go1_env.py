@@ -303,8 +303,9 @@ class Go1Env:
     # ------------------------------------------------------------------------------------------------
     # Checkpointing: a batch of env states without the parts that can be recomputed
 
-    # mjx.Data fields that carry state from one step to the next; everything else is recomputed by mjx.step.
-    _DATA_STATE = ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "xfrc_applied", "time")
+    # mjx.Data fields that carry state from one step to the next; everything else is recomputed by mjx.step
+    # (xfrc_applied too: `step` writes the trunk's push from info["push_force"] and nothing else pushes).
+    _DATA_STATE = ("qpos", "qvel", "ctrl", "act", "qacc_warmstart", "time")
 
     def essential_state(self, state: State) -> dict[str, Any]:
         """What `restore_state` needs to continue a (batched) state exactly: no height maps, no derived data.
@@ -312,7 +313,8 @@ class Go1Env:
         Height maps are regenerated from (map_key, terrain_type, terrain_level); of mjx.Data only the fields
         the next step reads are kept. About 1 KB per env instead of ~100 KB.
         """
-        info = {k: v for k, v in state.info.items() if k != "hfield"}
+        # terminal_obs is an output of step, never read by the next one.
+        info = {k: v for k, v in state.info.items() if k not in ("hfield", "terminal_obs")}
         data = {k: getattr(state.data, k) for k in self._DATA_STATE}
         return {"data": data, "obs": state.obs, "reward": state.reward, "done": state.done, "info": info}
 
@@ -324,6 +326,7 @@ class Go1Env:
             info["map_key"], info["terrain_type"], info["terrain_level"]
         )
         info["hfield"] = terrain_lib.to_elevation(heights, t.max_height).reshape(heights.shape[0], -1)
+        info["terminal_obs"] = saved["obs"]
         n = heights.shape[0]
         data0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), self._data0)
         data = data0.replace(**saved["data"])

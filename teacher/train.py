@@ -141,7 +141,8 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
         opt_state.hyperparams["learning_rate"] = lr
         updates, opt_state = optimizer.update(grads, opt_state, weights)
         weights = optax.apply_updates(weights, updates)
-        return (weights, opt_state, lr), {**metrics, "optim/grad_norm": optax.global_norm(grads)}
+        grad_norm = jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in jax.tree.leaves(grads)))
+        return (weights, opt_state, lr), {**metrics, "optim/grad_norm": grad_norm}
 
     def update(ts: TrainState, env_state: envs.State, key: jax.Array):
         k_roll, k_perm = jax.random.split(key)
