@@ -68,25 +68,28 @@ def _scan_centre(cfg: envs.EnvConfig) -> int:
 
 def _twin_part(console: Console, cfg: envs.EnvConfig, stand_s: float) -> None:
     console.print(f"[bold]CPU twin (C MuJoCo)[/]: stand for {stand_s:g} s on every terrain type")
-    twin = MujocoTwin(cfg)
-    weight = float(twin.model.body_subtreemass[1]) * GRAVITY
+    cases = settling.CASES
+    twin = MujocoTwin(cfg, len(cases))
+    weight = twin.mass * GRAVITY
+    heights = np.stack([settling.heights_for(cfg, case) for case in cases])
+    qpos = np.stack([settling.initial_qpos(twin.models[i], cfg, heights[i], c, settling.DROP_HEIGHT)
+                     for i, c in enumerate(cases)])
+    twin.reset(heights, [randomize.nominal()] * len(cases), qpos, np.zeros((len(cases), 3)))
+    fell = np.zeros(len(cases), bool)
+    info = None
+    for _ in tqdm(range(int(round(stand_s / cfg.ctrl_dt))), desc="standing", unit="step"):
+        _, info = twin.step(np.zeros((len(cases), 12)))
+        fell |= info.fell
+    q = twin.qpos
+    ground = terrain.height_at(np, heights, q[:, 0], q[:, 1], cfg.terrain.half_extent, cfg.terrain.cell)
     table = Table("terrain", "level", "parameter", "upright", "trunk above terrain [m]", "foot forces / weight")
-    steps = int(round(stand_s / cfg.ctrl_dt))
-    for case in tqdm(settling.CASES, desc="standing", unit="terrain"):
-        heights = settling.heights_for(cfg, case)
-        qpos = settling.initial_qpos(twin.model, cfg, heights, case, settling.DROP_HEIGHT)
-        twin.reset(heights, randomize.nominal(), qpos, np.zeros(3))
-        info = None
-        for _ in range(steps):
-            _, info = twin.step(np.zeros(12))
-        q = twin.data.qpos
-        ground = terrain.height_at(np, heights, q[0], q[1], cfg.terrain.half_extent, cfg.terrain.cell)
+    for i, case in enumerate(cases):
         table.add_row(
             terrain.TERRAIN_NAMES[case.terrain],
             str(case.level),
             f"{terrain.level_parameter(case.terrain, case.level):.3f}",
-            "no" if info.fell else "yes",
-            f"{q[2] - ground:.3f}",
-            f"{info.foot_force.sum() / weight:.2f}",
+            "no" if fell[i] else "yes",
+            f"{q[i, 2] - ground[i]:.3f}",
+            f"{info.foot_force[i].sum() / weight:.2f}",
         )
     console.print(table)

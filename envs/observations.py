@@ -63,39 +63,43 @@ def slice_of(cfg: EnvConfig, key: str, name: str) -> slice:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Rotations (quaternions are MuJoCo's w, x, y, z)
+# Everything below accepts any leading batch shape [*B] (the CPU twin evaluates many episodes at once; the MJX
+# env calls it per env under vmap). Quaternions are MuJoCo's (w, x, y, z).
 
 
-def quat_rotate(xp: Any, q: Any, v: Any) -> Any:
-    """Rotate v [..., 3] by unit quaternion q [4] (body -> world)."""
-    w, u = q[0], q[1:4]
-    t = 2.0 * xp.cross(u, v)
-    return v + w * t + xp.cross(u, t)
+def quat_to_matrix(xp: Any, q: Any) -> Any:
+    """Rotation matrices [*B, 3, 3] (body -> world) of unit quaternions [*B, 4]."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return xp.stack(
+        [
+            xp.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1),
+            xp.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1),
+            xp.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1),
+        ],
+        axis=-2,
+    )
 
 
-def quat_rotate_inverse(xp: Any, q: Any, v: Any) -> Any:
-    """Rotate v [..., 3] by the inverse of q (world -> body)."""
-    w, u = q[0], q[1:4]
-    t = 2.0 * xp.cross(u, v)
-    return v - w * t + xp.cross(u, t)
+def to_body(xp: Any, rot: Any, v: Any) -> Any:
+    """World vectors [*B, 3] in the body frame: R^T v."""
+    return xp.sum(rot * v[..., :, None], axis=-2)
 
 
-def yaw_of(xp: Any, q: Any) -> Any:
-    """Heading angle of the body x axis about world z [rad]."""
-    w, x, y, z = q[0], q[1], q[2], q[3]
-    return xp.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+def to_world(xp: Any, rot: Any, v: Any) -> Any:
+    """Body vectors [*B, 3] in the world frame: R v."""
+    return xp.sum(rot * v[..., None, :], axis=-1)
 
 
 def base_quantities(xp: Any, qpos: Any, qvel: Any) -> dict[str, Any]:
     """Base-frame kinematics from the free joint (MuJoCo: linear velocity in world, angular in body frame)."""
-    quat = qpos[3:7]
+    rot = quat_to_matrix(xp, qpos[..., 3:7])
     return {
-        "pos": qpos[0:3],
-        "quat": quat,
-        "gravity": quat_rotate_inverse(xp, quat, xp.asarray([0.0, 0.0, -1.0], dtype=qpos.dtype)),
-        "lin_vel": quat_rotate_inverse(xp, quat, qvel[0:3]),
-        "ang_vel": qvel[3:6],
-        "yaw": yaw_of(xp, quat),
+        "pos": qpos[..., 0:3],
+        "rot": rot,
+        "gravity": -rot[..., 2, :],  # R^T (0, 0, -1)
+        "lin_vel": to_body(xp, rot, qvel[..., 0:3]),
+        "ang_vel": qvel[..., 3:6],
+        "yaw": xp.arctan2(rot[..., 1, 0], rot[..., 0, 0]),
     }
 
 
@@ -109,28 +113,13 @@ def scan_points(cfg: EnvConfig) -> np.ndarray:
 
 def height_scan(xp: Any, cfg: EnvConfig, heights: Any, pos: Any, yaw: Any) -> Any:
     """Base height above the terrain at the scan points minus the nominal height [m], clipped to [-1, 1]."""
-    pts = xp.asarray(scan_points(cfg))
-    c, s = xp.cos(yaw), xp.sin(yaw)
-    x = pos[0] + c * pts[:, 0] - s * pts[:, 1]
-    y = pos[1] + s * pts[:, 0] + c * pts[:, 1]
+    pts = scan_points(cfg)
+    c, s = xp.cos(yaw)[..., None], xp.sin(yaw)[..., None]
+    x = pos[..., 0:1] + c * pts[:, 0] - s * pts[:, 1]
+    y = pos[..., 1:2] + s * pts[:, 0] + c * pts[:, 1]
     t = cfg.terrain
     h = terrain_lib.height_at(xp, heights, x, y, t.half_extent, t.cell)
-    return xp.clip(pos[2] - h - cfg.nominal_height, -1.0, 1.0)
-
-
-def proprio_clean(
-    xp: Any, qpos: Any, qvel: Any, default_pose: Any, joint_offset: Any, last_action: Any, command: Any
-) -> dict[str, Any]:
-    """The proprioceptive slices without noise, by name."""
-    base = base_quantities(xp, qpos, qvel)
-    return {
-        "gravity": base["gravity"],
-        "gyro": base["ang_vel"],
-        "joint_pos": qpos[7:] - default_pose + joint_offset,
-        "joint_vel": qvel[6:],
-        "last_action": last_action,
-        "command": command,
-    }
+    return xp.clip(pos[..., 2:3] - h - cfg.nominal_height, -1.0, 1.0)
 
 
 def noise_scales(cfg: EnvConfig) -> np.ndarray:
@@ -142,15 +131,15 @@ def noise_scales(cfg: EnvConfig) -> np.ndarray:
     )
 
 
-def assemble(xp: Any, cfg: EnvConfig, parts: dict[str, Any], key: str) -> Any:
-    """Concatenate named parts in the layout's order; a missing or mis-sized part is an error."""
+def assemble(xp: Any, cfg: EnvConfig, parts: dict[str, Any], key: str, batch: tuple[int, ...] = ()) -> Any:
+    """Concatenate named parts [*B, size] (or [*B] for size 1) in the layout's order; sizes are checked."""
     out = []
     for name, size in layout(cfg)[key]:
-        v = xp.reshape(xp.asarray(parts[name], dtype=xp.float32), (-1,))
-        if v.shape[0] != size:
-            raise ValueError(f"obs[{key!r}] slice {name!r} has size {v.shape[0]}, layout says {size}")
+        v = xp.reshape(xp.asarray(parts[name], dtype=xp.float32), (*batch, -1))
+        if v.shape[-1] != size:
+            raise ValueError(f"obs[{key!r}] slice {name!r} has size {v.shape[-1]}, layout says {size}")
         out.append(v)
-    return xp.concatenate(out)
+    return xp.concatenate(out, axis=-1)
 
 
 def observe(
@@ -168,17 +157,25 @@ def observe(
     push_world: Any,
     noise: Any,
 ) -> dict[str, Any]:
-    """Both observation vectors of one env.
+    """Both observation vectors, for one env or a batch [*B] of them.
 
     Args:
       dr_parts: randomization parameters by slice name (randomize.privileged_parts), including joint_offset.
-      foot_force: normal force per foot [4] [N] (FR, FL, RR, RL).
-      push_world: external force on the trunk in the world frame [3] [N].
-      noise: U(-1, 1) draws [proprio size], scaled here by the noise config (the caller owns the RNG).
+      foot_force: normal force per foot [*B, 4] [N] (FR, FL, RR, RL).
+      push_world: external force on the trunk in the world frame [*B, 3] [N].
+      noise: U(-1, 1) draws [*B, proprio size], scaled here by the noise config (the caller owns the RNG).
     """
-    clean = proprio_clean(xp, qpos, qvel, default_pose, dr_parts["joint_offset"], last_action, command)
-    proprio = assemble(xp, cfg, clean, "proprio")
+    batch = tuple(qpos.shape[:-1])
     base = base_quantities(xp, qpos, qvel)
+    clean = {
+        "gravity": base["gravity"],
+        "gyro": base["ang_vel"],
+        "joint_pos": qpos[..., 7:] - default_pose + dr_parts["joint_offset"],
+        "joint_vel": qvel[..., 6:],
+        "last_action": last_action,
+        "command": command,
+    }
+    proprio = assemble(xp, cfg, clean, "proprio", batch)
     privileged = assemble(
         xp,
         cfg,
@@ -188,9 +185,10 @@ def observe(
             "height_scan": height_scan(xp, cfg, heights, base["pos"], base["yaw"]),
             "foot_contact": (foot_force > 1.0).astype(xp.float32),
             "foot_force": foot_force,
-            "push_force": quat_rotate_inverse(xp, base["quat"], push_world),
+            "push_force": to_body(xp, base["rot"], push_world),
             **dr_parts,
         },
         "privileged",
+        batch,
     )
-    return {"proprio": proprio + noise * xp.asarray(noise_scales(cfg)), "privileged": privileged}
+    return {"proprio": proprio + noise * noise_scales(cfg), "privileged": privileged}

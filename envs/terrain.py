@@ -197,21 +197,28 @@ def from_elevation(elevation: Any, max_height: float) -> Any:
 
 
 def height_at(xp: Any, heights: Any, x: Any, y: Any, half_extent: float, cell: float) -> Any:
-    """Terrain height [m] at points (x, y) [m] of a map `heights` [rows, cols], as MuJoCo collides with it.
+    """Terrain height [m] at points (x, y) [m] of a map `heights` [*B, rows, cols], as MuJoCo collides with it.
 
-    Works with `xp` = numpy or jax.numpy. Points beyond the map read the nearest edge (no cliff).
+    `x`, `y` have shape [*B, *P] (any point shape, also scalars). Works with `xp` = numpy or jax.numpy; points
+    beyond the map read the nearest edge (no cliff).
     """
+    x, y = xp.asarray(x), xp.asarray(y)
     rows, cols = heights.shape[-2], heights.shape[-1]
+    batch = tuple(heights.shape[:-2])
+    points = tuple(x.shape[len(batch) :])
     u = xp.clip((x + half_extent) / cell, 0.0, cols - 1.0)
     v = xp.clip((y + half_extent) / cell, 0.0, rows - 1.0)
     c0 = xp.clip(xp.floor(u), 0, cols - 2).astype(xp.int32)
     r0 = xp.clip(xp.floor(v), 0, rows - 2).astype(xp.int32)
     fu = u - c0
     fv = v - r0
-    h00 = heights[r0, c0]
-    h10 = heights[r0, c0 + 1]  # +x
-    h01 = heights[r0 + 1, c0]  # +y
-    h11 = heights[r0 + 1, c0 + 1]
+    flat = xp.reshape(heights, (*batch, rows * cols))
+    idx = xp.reshape(r0 * cols + c0, (*batch, -1))
+
+    def corner(offset: int) -> Any:
+        return xp.reshape(xp.take_along_axis(flat, idx + offset, axis=-1), (*batch, *points))
+
+    h00, h10, h01, h11 = corner(0), corner(1), corner(cols), corner(cols + 1)  # (c, r), (c+1, r), (c, r+1), ...
     lower = h00 + fu * (h10 - h00) + fv * (h11 - h10)  # triangle (c, r), (c+1, r), (c+1, r+1)
     upper = h00 + fv * (h01 - h00) + fu * (h11 - h01)  # triangle (c, r), (c, r+1), (c+1, r+1)
     return xp.where(fu >= fv, lower, upper)

@@ -3,12 +3,16 @@
 Policies are trained in MJX (float32, few solver iterations); evaluating them here (float64, MuJoCo's own
 collision pipeline) is the stricter test. What is shared, not re-implemented: the compiled model
 (`robot.build_model`), the randomized model fields (`randomize.ModelFields`), the observation function and
-the fall/collision geometry (written once for numpy and jax.numpy).
+the fall/collision geometry (written once for numpy and jax.numpy, batch-capable).
+
+One `MujocoTwin` holds a batch of envs, each with its own MjModel copy (its own height field and physical
+parameters) and MjData; physics steps env by env, observations are computed for the whole batch at once so
+their numpy overhead is paid once per control step, not once per env.
 """
 
 from __future__ import annotations
 
-import math
+import copy
 from dataclasses import dataclass
 
 import mujoco
@@ -21,128 +25,158 @@ from envs.config import EnvConfig, validate
 
 @dataclass
 class TwinStep:
-    """What one control step of the twin reports besides the observation."""
+    """What one control step reports besides the observation, per env [E, ...]."""
 
-    fell: bool
-    edge: bool
-    foot_force: np.ndarray  # [4] [N]
-    torques: np.ndarray  # [12] [N*m]
-    shank_collisions: int
+    fell: np.ndarray  # bool
+    edge: np.ndarray  # bool
+    foot_force: np.ndarray  # [E, 4] [N]
+    torques: np.ndarray  # [E, 12] [N*m]
+    shank_collisions: np.ndarray  # int
 
 
 class MujocoTwin:
-    """One env in C MuJoCo. `reset` takes the episode's terrain, randomization and command explicitly."""
+    """`num_envs` envs in C MuJoCo. `reset` takes each episode's terrain, randomization and command explicitly."""
 
-    def __init__(self, cfg: EnvConfig) -> None:
+    def __init__(self, cfg: EnvConfig, num_envs: int = 1) -> None:
         self.cfg = validate(cfg)
         t = cfg.terrain
-        self.model = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
-        self.data = mujoco.MjData(self.model)
-        self.fields = randomize.ModelFields(self.model)
-        self.default_pose = robot.default_pose(self.model)
-        self.foot_geoms = robot.ids(self.model, mujoco.mjtObj.mjOBJ_GEOM, robot.FEET)
-        self.calf_bodies = robot.ids(self.model, mujoco.mjtObj.mjOBJ_BODY, robot.CALVES)
-        self.trunk_body = self.model.body(robot.TRUNK).id
+        base = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
+        self.models = [copy.deepcopy(base) for _ in range(num_envs)]
+        self.datas = [mujoco.MjData(m) for m in self.models]
+        self.fields = randomize.ModelFields(base)
+        self.default_pose = robot.default_pose(base)
+        self.home_qpos = np.array(base.key("home").qpos, np.float64)
+        self.foot_geoms = robot.ids(base, mujoco.mjtObj.mjOBJ_GEOM, robot.FEET)
+        self.calf_bodies = robot.ids(base, mujoco.mjtObj.mjOBJ_BODY, robot.CALVES)
+        self.trunk_body = base.body(robot.TRUNK).id
+        self.mass = float(base.body_subtreemass[1])
+        self.num_envs = num_envs
         self.obs_size = observations.sizes(cfg)["proprio"]
-        self._force6 = np.zeros(6)
-        self.heights = np.zeros((t.cells, t.cells), np.float32)
-        self.dr = randomize.to_numpy(randomize.nominal())
-        self.command = np.zeros(3, np.float32)
-        self.last_action = np.zeros(robot.NUM_JOINTS, np.float32)
-        self.push_world = np.zeros(3)
-        self.rng = np.random.default_rng(0)
+        self.heights = np.zeros((num_envs, t.cells, t.cells), np.float32)
+        nominal = randomize.to_numpy(randomize.nominal())
+        self.dr = [nominal] * num_envs
+        self.command = np.zeros((num_envs, 3), np.float32)
+        self.last_action = np.zeros((num_envs, robot.NUM_JOINTS), np.float32)
+        self.push_world = np.zeros((num_envs, 3))
+        self.foot_force = np.zeros((num_envs, 4))
+        self.rngs = [np.random.default_rng(i) for i in range(num_envs)]
+
+    # --------------------------------------------------------------------------------------------
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """[E, nq]"""
+        return np.stack([d.qpos for d in self.datas])
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """[E, nv]"""
+        return np.stack([d.qvel for d in self.datas])
 
     def reset(
         self,
         heights: np.ndarray,
-        dr: randomize.DRParams,
+        dr: list[randomize.DRParams],
         qpos: np.ndarray,
         command: np.ndarray,
-        seed: int = 0,
+        seeds: list[int] | None = None,
     ) -> dict[str, np.ndarray]:
-        """Start an episode at `qpos` on `heights` [cells, cells] [m] with parameters `dr` (numpy leaves).
-
-        `seed` drives the observation noise. Returns the first observation.
-        """
+        """Start every env's episode: maps [E, cells, cells] [m], parameters (numpy leaves), qpos [E, nq],
+        commands [E, 3]; `seeds` drive each env's observation noise. Returns the first observations."""
         t = self.cfg.terrain
-        if heights.shape != (t.cells, t.cells):
-            raise ValueError(f"height map must be {t.cells} x {t.cells} for this config, got {heights.shape}")
-        self.heights = np.asarray(heights, np.float32)
-        self.model.hfield_data[:] = terrain_lib.to_elevation(self.heights, t.max_height).ravel()
-        self.dr = randomize.to_numpy(dr)
-        for name, value in self.fields.randomized(np, self.dr).items():
-            getattr(self.model, name)[:] = value
-        mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[:] = qpos
-        self.data.ctrl[:] = self.default_pose
-        self.command = np.asarray(command, np.float32)
-        self.last_action = np.zeros(robot.NUM_JOINTS, np.float32)
-        self.push_world = np.zeros(3)
-        self.rng = np.random.default_rng(seed)
-        return self._observe(np.zeros(4))
+        heights = np.asarray(heights, np.float32).reshape(self.num_envs, *np.shape(heights)[-2:])
+        if heights.shape[1:] != (t.cells, t.cells):
+            raise ValueError(f"height maps must be {t.cells} x {t.cells} for this config, got {heights.shape[1:]}")
+        self.heights = heights
+        self.dr = [randomize.to_numpy(p) for p in dr]
+        for m, d, h, p, q in zip(self.models, self.datas, heights, self.dr, np.reshape(qpos, (self.num_envs, -1))):
+            m.hfield_data[:] = terrain_lib.to_elevation(h, t.max_height).ravel()
+            for name, value in self.fields.randomized(np, p).items():
+                getattr(m, name)[:] = value
+            mujoco.mj_resetData(m, d)
+            d.qpos[:] = q
+            d.ctrl[:] = self.default_pose
+        self.command = np.array(command, np.float32).reshape(self.num_envs, 3)
+        self.last_action[:] = 0.0
+        self.push_world[:] = 0.0
+        self.foot_force[:] = 0.0
+        self.rngs = [np.random.default_rng(s) for s in (seeds if seeds is not None else range(self.num_envs))]
+        return self.observe()
 
-    def set_push(self, force_world: np.ndarray) -> None:
-        """External force on the trunk [N] (world frame) applied from the next step on."""
-        self.push_world = np.asarray(force_world, np.float64)
+    def set_push(self, i: int, force_world: np.ndarray) -> None:
+        """External force on env i's trunk [N] (world frame), applied from the next step on."""
+        self.push_world[i] = force_world
 
-    def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], TwinStep]:
-        """One control step: PD targets from `action`, `substeps` physics steps, then observe."""
-        cfg, m, d = self.cfg, self.model, self.data
-        action = np.clip(np.asarray(action, np.float32), -cfg.action_clip, cfg.action_clip)
-        d.ctrl[:] = self.default_pose + cfg.action_scale * action - self.dr.joint_offset
-        d.xfrc_applied[self.trunk_body, :3] = self.push_world
-        mujoco.mj_step(m, d, nstep=cfg.substeps)
-        self.last_action = action
-        foot_force = self.foot_forces()
-        shank = geometry.shank_depth(
-            np, cfg, self.heights, d.xpos[self.calf_bodies], d.xmat[self.calf_bodies].reshape(-1, 3, 3)
-        )
-        body = geometry.body_depth(np, cfg, self.heights, d.qpos)
-        q = d.qpos
-        up_z = 1.0 - 2.0 * (q[4] ** 2 + q[5] ** 2)
-        finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
-        fell = bool(up_z < cfg.fall_tilt_cos or np.any(body > 0) or np.any(shank > cfg.shank_fall_depth)) or not finite
-        edge = bool(np.max(np.abs(q[0:2])) > cfg.terrain.half_extent - cfg.edge_margin)
+    def steer_heading(self, headings: np.ndarray) -> None:
+        """Yaw-rate commands from heading targets [E], as the MJX env's heading mode does (envs/commands.py)."""
+        yaw = observations.base_quantities(np, self.qpos, self.qvel)["yaw"]
+        err = np.arctan2(np.sin(headings - yaw), np.cos(headings - yaw))
+        lo, hi = self.cfg.commands.yaw_rate
+        self.command[:, 2] = np.clip(0.5 * err, lo, hi)
+
+    def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], TwinStep]:
+        """One control step of the `active` envs (default all): PD targets from actions [E, 12], substeps, observe."""
+        cfg = self.cfg
+        active = np.ones(self.num_envs, bool) if active is None else active
+        actions = np.clip(np.asarray(actions, np.float32), -cfg.action_clip, cfg.action_clip)
+        for i in np.flatnonzero(active):
+            m, d = self.models[i], self.datas[i]
+            d.ctrl[:] = self.default_pose + cfg.action_scale * actions[i] - self.dr[i].joint_offset
+            d.xfrc_applied[self.trunk_body, :3] = self.push_world[i]
+            mujoco.mj_step(m, d, nstep=cfg.substeps)
+            self.foot_force[i] = self._foot_forces(d)
+            self.last_action[i] = actions[i]
+        qpos = self.qpos
+        calf_pos = np.stack([d.xpos[self.calf_bodies] for d in self.datas])
+        calf_mat = np.stack([d.xmat[self.calf_bodies] for d in self.datas]).reshape(self.num_envs, 4, 3, 3)
+        shank = geometry.shank_depth(np, cfg, self.heights, calf_pos, calf_mat)
+        body = geometry.body_depth(np, cfg, self.heights, qpos)
+        up_z = 1.0 - 2.0 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2)
+        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(self.qvel).all(axis=1)
+        fell = (up_z < cfg.fall_tilt_cos) | (body > 0).any(axis=1) | (shank > cfg.shank_fall_depth).any(axis=1) | ~finite
+        edge = np.abs(qpos[:, 0:2]).max(axis=1) > cfg.terrain.half_extent - cfg.edge_margin
         info = TwinStep(
             fell=fell,
             edge=edge,
-            foot_force=foot_force,
-            torques=np.array(d.actuator_force),
-            shank_collisions=int(np.sum(shank > 0)),
+            foot_force=self.foot_force.copy(),
+            torques=np.stack([d.actuator_force for d in self.datas]),
+            shank_collisions=(shank > 0).sum(axis=1),
         )
-        return self._observe(foot_force), info
+        return self.observe(), info
 
-    def steer_heading(self, heading: float) -> None:
-        """Set the yaw-rate command from a heading target, as the MJX env's heading mode does."""
-        yaw = float(observations.yaw_of(np, self.data.qpos[3:7]))
-        err = math.atan2(math.sin(heading - yaw), math.cos(heading - yaw))
-        lo, hi = self.cfg.commands.yaw_rate
-        self.command[2] = np.clip(0.5 * err, lo, hi)
+    def _foot_forces(self, d: mujoco.MjData) -> np.ndarray:
+        """Normal contact force per foot [4] [N]: pyramidal condim-3 contacts own 4 constraint rows whose
+        forces sum to the normal force (what mj_contactForce decodes), vectorised over contacts."""
+        addr = d.contact.efc_address[: d.ncon]
+        keep = addr >= 0
+        if not keep.any():
+            return np.zeros(4)
+        normal = d.efc_force[addr[keep, None] + np.arange(4)].sum(axis=1)
+        geom = d.contact.geom[: d.ncon][keep]
+        on_foot = (geom[:, :, None] == self.foot_geoms[None, None]).any(axis=1)  # [ncon, 4]
+        return normal @ on_foot
 
-    def foot_forces(self) -> np.ndarray:
-        """Normal contact force per foot [4] [N] (FR, FL, RR, RL)."""
-        m, d = self.model, self.data
-        out = np.zeros(4)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            for f, g in enumerate(self.foot_geoms):
-                if g in (c.geom1, c.geom2):
-                    mujoco.mj_contactForce(m, d, i, self._force6)
-                    out[f] += self._force6[0]
-        return out
-
-    def _observe(self, foot_force: np.ndarray) -> dict[str, np.ndarray]:
+    def observe(self) -> dict[str, np.ndarray]:
+        """Observations of every env [E, ...]."""
+        dr = {k: np.stack([np.asarray(v, np.float32) for v in vs]) for k, vs in _transpose(self.dr).items()}
+        noise = np.stack([r.uniform(-1.0, 1.0, self.obs_size) for r in self.rngs]).astype(np.float32)
         return observations.observe(
             np,
             self.cfg,
-            qpos=self.data.qpos.astype(np.float32),
-            qvel=self.data.qvel.astype(np.float32),
+            qpos=self.qpos.astype(np.float32),
+            qvel=self.qvel.astype(np.float32),
             heights=self.heights,
             default_pose=self.default_pose,
-            dr_parts=randomize.privileged_parts(self.dr),
+            dr_parts=dr,
             last_action=self.last_action,
             command=self.command,
-            foot_force=foot_force.astype(np.float32),
+            foot_force=self.foot_force.astype(np.float32),
             push_world=self.push_world.astype(np.float32),
-            noise=self.rng.uniform(-1.0, 1.0, self.obs_size).astype(np.float32),
+            noise=noise,
         )
+
+
+def _transpose(params: list[randomize.DRParams]) -> dict[str, list[np.ndarray]]:
+    """[DRParams] -> {slice name: [value per env]}."""
+    parts = [randomize.privileged_parts(p) for p in params]
+    return {k: [p[k] for p in parts] for k in parts[0]}

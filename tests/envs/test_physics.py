@@ -53,30 +53,23 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
     state = jax.jit(jax.vmap(env.reset_to))(keys, types, jnp.full(NUM_ENVS, 3, jnp.int32))
     step = jax.jit(jax.vmap(env.step))
     actions = 0.5 * np.asarray(jax.random.normal(jax.random.PRNGKey(6), (10, NUM_ENVS, env.action_size)))
-    twin = MujocoTwin(cfg)
+    twin = MujocoTwin(cfg, NUM_ENVS)
     t = cfg.terrain
-    for b in range(NUM_ENVS):
-        heights = envs.terrain.from_elevation(np.asarray(state.info["hfield"][b]).reshape(t.cells, t.cells), t.max_height)
-        dr = jax.tree.map(lambda x: np.asarray(x)[b], state.info["dr"])
-        obs = twin.reset(heights, dr, np.asarray(state.data.qpos[b], np.float64), np.asarray(state.info["command"].value[b]))
-        np.testing.assert_allclose(obs["privileged"], np.asarray(state.obs["privileged"][b]), atol=1e-5)
-    mjx_qpos, c_qpos = [], []
+    heights = envs.terrain.from_elevation(np.asarray(state.info["hfield"]).reshape(NUM_ENVS, t.cells, t.cells), t.max_height)
+    dr = [jax.tree.map(lambda x, b=b: np.asarray(x)[b], state.info["dr"]) for b in range(NUM_ENVS)]
+    reset_args = (heights, dr, np.asarray(state.data.qpos, np.float64), np.asarray(state.info["command"].value))
+    obs = twin.reset(*reset_args)
+    np.testing.assert_allclose(obs["privileged"], np.asarray(state.obs["privileged"]), atol=1e-5)
     s = state
+    mjx_qpos, c_qpos = [], []
     for k in range(10):
         s = step(s, jnp.asarray(actions[k]))
         mjx_qpos.append(np.asarray(s.data.qpos))
+        obs, _ = twin.step(actions[k])
+        c_qpos.append(twin.qpos)
     assert not np.any(np.asarray(s.done)), "an episode ended during the comparison"
-    for b in range(NUM_ENVS):
-        heights = envs.terrain.from_elevation(np.asarray(state.info["hfield"][b]).reshape(t.cells, t.cells), t.max_height)
-        dr = jax.tree.map(lambda x: np.asarray(x)[b], state.info["dr"])
-        twin.reset(heights, dr, np.asarray(state.data.qpos[b], np.float64), np.asarray(state.info["command"].value[b]))
-        traj = []
-        for k in range(10):
-            obs, _ = twin.step(actions[k, b])
-            traj.append(twin.data.qpos.copy())
-        c_qpos.append(np.stack(traj))
-        err = np.abs(np.stack([q[b] for q in mjx_qpos]) - c_qpos[-1])
-        # 0.1 s: millimetres; 0.2 s: contacts make trajectories diverge slowly (Playground's Go1: 1e-2 at 0.2 s)
-        assert err[:5].max() < 5e-3, (b, err[:5].max())
-        assert err.max() < 3e-2, (b, err.max())
-        np.testing.assert_allclose(obs["privileged"][:3], np.asarray(s.obs["privileged"][b][:3]), atol=0.02)
+    err = np.abs(np.stack(mjx_qpos) - np.stack(c_qpos))  # [10 steps, envs, nq]
+    # 0.1 s: millimetres; 0.2 s: contacts make trajectories diverge slowly (Playground's Go1: 1e-2 at 0.2 s)
+    assert err[:5].max() < 5e-3, err[:5].max(axis=(0, 2))
+    assert err.max() < 3e-2, err.max(axis=(0, 2))
+    np.testing.assert_allclose(obs["privileged"][:, :3], np.asarray(s.obs["privileged"])[:, :3], atol=0.02)
