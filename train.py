@@ -3,7 +3,7 @@
     python train.py                 the demo (CPU, minutes): what exists of teacher -> student -> evaluation
     python train.py teacher ...     PPO teacher on privileged observations (--smoke: one CPU minute)
     python train.py student ...     DAgger student from a teacher checkpoint         (issue 4, not yet built)
-    python train.py eval ...        CPU evaluation suite over terrain types          (issue 5, not yet built)
+    python train.py eval --policy PATH [PATH ...]   CPU evaluation suite over terrain types (C MuJoCo)
     python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)
 
 Every subcommand takes `--help`. Configs are frozen dataclasses parsed by tyro; unknown flags are errors.
@@ -69,7 +69,42 @@ def bench(cfg: Bench) -> None:
     runpy.run_path(str(ROOT / "benchmarks" / "env_throughput.py"), run_name="__main__")
 
 
-NOT_BUILT = {"student": 4, "eval": 5}  # subcommand -> the issue that builds it
+NOT_BUILT = {"student": 4}  # subcommand -> the issue that builds it
+
+
+def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
+    """(env config, {name: picklable policy factory}) for `train.py eval`; checks every observation layout."""
+    import functools
+    import json
+
+    import envs
+    from envs import evaluation, observations
+    from teacher import checkpoint as teacher_ckpt
+
+    if not paths:
+        raise SystemExit("eval: give at least one --policy (a checkpoint directory, or `zero` for standing still)")
+    env_cfg, factories = None, {}
+    for path in paths:
+        if path == "zero":
+            factories["zero"] = evaluation.zero_policy
+            continue
+        config = pathlib.Path(path) / "config.json"
+        kind = json.loads(config.read_text()).get("kind") if config.is_file() else None
+        if kind != "teacher":
+            try:
+                teacher_ckpt.read_config(pathlib.Path(path))  # raises the clear message for a missing/corrupt path
+            except teacher_ckpt.CheckpointError as e:
+                raise SystemExit(f"eval: {e}") from None
+        run, layout = teacher_ckpt.read_config(pathlib.Path(path))
+        env_cfg = env_cfg or run.env
+        expected = {k: list(v) for k, v in observations.layout(env_cfg).items()}
+        if layout != expected:
+            raise SystemExit(
+                f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "
+                f"has {expected['privileged']}; evaluate policies of one env config together"
+            )
+        factories[pathlib.Path(path).name or path] = functools.partial(teacher_ckpt.TeacherEvalPolicy, path)
+    return env_cfg or envs.rough(), factories
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -79,9 +114,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(
             f"`train.py {argv[0]}` is not built yet (issue {NOT_BUILT[argv[0]]}); `python train.py` runs what exists."
         )
+    from envs.evaluation import EvalRun
     from teacher.config import TeacherRun
 
-    subcommands = {"demo": Demo, "teacher": TeacherRun, "bench": Bench}
+    subcommands = {"demo": Demo, "teacher": TeacherRun, "eval": EvalRun, "bench": Bench}
     cfg = Demo() if not argv else tyro.extras.subcommand_cli_from_dict(subcommands, args=argv)
     if isinstance(cfg, Demo):
         demo(cfg)
@@ -89,6 +125,16 @@ def main(argv: list[str] | None = None) -> None:
         from teacher.train import run
 
         run(cfg)
+    elif isinstance(cfg, EvalRun):
+        from envs import evaluation
+        from envs.terrain_file import TerrainFileError
+
+        env_cfg, factories = policy_factories(cfg.policy)
+        try:
+            _, paths = evaluation.evaluate(cfg, env_cfg, factories)
+        except (TerrainFileError, ValueError) as e:
+            raise SystemExit(f"eval: {e}") from None
+        print("\n".join(f"wrote {k}: {v}" for k, v in paths.items() if v))
     else:
         bench(cfg)
 

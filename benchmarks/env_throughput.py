@@ -24,8 +24,9 @@ import jax
 import jax.numpy as jnp
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-import envs  # noqa: E402
 from _timing import env_steps_per_second  # noqa: E402
+
+import envs  # noqa: E402
 from envs import go1_env  # noqa: E402
 from envs.terrain import TERRAIN_NAMES  # noqa: E402
 
@@ -45,8 +46,14 @@ def time_env(env: envs.Go1Env, n: int, unroll: int, types: list[str], label: str
     for name, state in runs:
         sps, c = env_steps_per_second(step, state, n, env.action_size, unroll=unroll)
         compile_s = c if compile_s is None else compile_s
-        row = {"system": label, "terrain": name, "num_envs": n, "env_steps_per_s": round(sps),
-               "compile_s": round(compile_s, 1), "device": jax.devices()[0].device_kind}
+        row = {
+            "system": label,
+            "terrain": name,
+            "num_envs": n,
+            "env_steps_per_s": round(sps),
+            "compile_s": round(compile_s, 1),
+            "device": jax.devices()[0].device_kind,
+        }
         print(json.dumps(row), flush=True)
         rows.append(row)
     return rows
@@ -81,7 +88,10 @@ def main() -> None:
         args.out.write_text(json.dumps(rows, indent=1))
     print("\n| system | terrain | envs | env-steps/s | compile [s] |\n|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['system']} | {r.get('terrain', 'rough')} | {r['num_envs']} | {r['env_steps_per_s']:,} | {r['compile_s']} |")
+        print(
+            f"| {r['system']} | {r.get('terrain', 'rough')} | {r['num_envs']} | {r['env_steps_per_s']:,} "
+            f"| {r['compile_s']} |"
+        )
 
 
 if __name__ == "__main__":

@@ -52,7 +52,10 @@ def main() -> None:
     refs = [settling.reference(base, c) for c in settling.CASES]
     hard = settling.HARD_CASES
     hard_refs = [settling.reference(base, c, drop_height=settling.HARD_DROP_HEIGHT) for c in hard]
-    print("| timestep [s] | iterations | ls_iterations | gentle: max dz, dxy, bounce [mm] | hard: max dz, dxy [mm] | pass |")
+    print(
+        "| timestep [s] | iterations | ls_iterations | gentle: max dz, dxy, bounce [mm] "
+        "| hard: max dz, dxy [mm] | pass |"
+    )
     print("|---|---|---|---|---|---|")
     for ts, it, ls in CANDIDATES:
         cfg = dataclasses.replace(
@@ -61,8 +64,13 @@ def main() -> None:
         g = compare(cfg, settling.CASES, refs, settling.DROP_HEIGHT)
         h = compare(cfg, hard, hard_refs, settling.HARD_DROP_HEIGHT)
         ok = (
-            g["finite"] and h["finite"] and np.abs(g["dz"]).max() < TOL_Z and g["dxy"].max() < TOL_XY
-            and g["bounce"].max() < TOL_BOUNCE and np.abs(h["dz"]).max() < HARD_TOL_Z and h["dxy"].max() < HARD_TOL_XY
+            g["finite"]
+            and h["finite"]
+            and np.abs(g["dz"]).max() < TOL_Z
+            and g["dxy"].max() < TOL_XY
+            and g["bounce"].max() < TOL_BOUNCE
+            and np.abs(h["dz"]).max() < HARD_TOL_Z
+            and h["dxy"].max() < HARD_TOL_XY
         )
         mm = lambda x: f"{1e3 * float(np.abs(x).max()):.1f}"  # noqa: E731
         print(

@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import pathlib
+import sys
 
 import jax
 
@@ -27,14 +27,20 @@ def measure(num_envs: list[int], unroll: int, task: str = "rough_terrain") -> li
     for n in num_envs:
         keys = jax.random.split(jax.random.PRNGKey(0), n)
         wrapped = wrap_for_brax_training(
-            env, episode_length=1000, action_repeat=1,
+            env,
+            episode_length=1000,
+            action_repeat=1,
             randomization_fn=lambda m, k=keys: randomize.domain_randomize(m, k),
         )
         state = jax.jit(wrapped.reset)(keys)
         sps, compile_s = env_steps_per_second(wrapped.step, state, n, env.action_size, unroll=unroll)
-        row = {"system": f"playground Go1Joystick {task} (impl=jax)", "num_envs": n,
-               "env_steps_per_s": round(sps), "compile_s": round(compile_s, 1),
-               "device": str(jax.devices()[0].device_kind)}
+        row = {
+            "system": f"playground Go1Joystick {task} (impl=jax)",
+            "num_envs": n,
+            "env_steps_per_s": round(sps),
+            "compile_s": round(compile_s, 1),
+            "device": str(jax.devices()[0].device_kind),
+        }
         print(json.dumps(row), flush=True)
         rows.append(row)
     return rows

@@ -53,7 +53,9 @@ def _mjx_part(console: Console, cfg: envs.EnvConfig, level: int, n: int, steps: 
     table = Table("env", "terrain", "level", "fell", "trunk above terrain [m]")
     scan = np.asarray(state.obs["privileged"])[:, _scan_centre(cfg)] + cfg.nominal_height
     for b in range(n):
-        table.add_row(str(b), envs.TERRAIN_NAMES[int(types[b])], str(level), "yes" if fell[b] else "no", f"{scan[b]:.3f}")
+        table.add_row(
+            str(b), envs.TERRAIN_NAMES[int(types[b])], str(level), "yes" if fell[b] else "no", f"{scan[b]:.3f}"
+        )
     console.print(table)
     console.print(f"{rate:,.0f} env-steps/s after compilation (GPU numbers: benchmarks/RESULTS.md)\n")
 
@@ -72,8 +74,9 @@ def _twin_part(console: Console, cfg: envs.EnvConfig, stand_s: float) -> None:
     twin = MujocoTwin(cfg, len(cases))
     weight = twin.mass * GRAVITY
     heights = np.stack([settling.heights_for(cfg, case) for case in cases])
-    qpos = np.stack([settling.initial_qpos(twin.models[i], cfg, heights[i], c, settling.DROP_HEIGHT)
-                     for i, c in enumerate(cases)])
+    qpos = np.stack(
+        [settling.initial_qpos(twin.models[i], cfg, heights[i], c, settling.DROP_HEIGHT) for i, c in enumerate(cases)]
+    )
     twin.reset(heights, [randomize.nominal()] * len(cases), qpos, np.zeros((len(cases), 3)))
     fell = np.zeros(len(cases), bool)
     info = None

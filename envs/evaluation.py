@@ -155,13 +155,19 @@ class _Runner:
         heights = np.stack([_episode_map(cfg, ep) for ep in episodes])
         qpos = np.tile(twin.home_qpos, (n, 1))
         qpos[:, 0:2] = [ep.start for ep in episodes]
-        qpos[:, 2] += terrain_lib.height_at(np, heights, qpos[:, 0], qpos[:, 1], cfg.terrain.half_extent,
-                                            cfg.terrain.cell)
+        qpos[:, 2] += terrain_lib.height_at(
+            np, heights, qpos[:, 0], qpos[:, 1], cfg.terrain.half_extent, cfg.terrain.cell
+        )
         cmd = np.array([COMMANDS[ep.command] for ep in episodes], np.float32)
         hold = np.array([HEADING_HOLD[ep.command] for ep in episodes])
         direction = cmd[:, :2] / np.maximum(np.linalg.norm(cmd[:, :2], axis=1, keepdims=True), 1e-9)
-        obs = twin.reset(heights, [_episode_dr(cfg, ep, self.nominal) for ep in episodes], qpos, cmd,
-                         seeds=[ep.seed for ep in episodes])
+        obs = twin.reset(
+            heights,
+            [_episode_dr(cfg, ep, self.nominal) for ep in episodes],
+            qpos,
+            cmd,
+            seeds=[ep.seed for ep in episodes],
+        )
         alive, fell, first = np.ones(n, bool), np.zeros(n, bool), np.ones(n, bool)
         acc = {k: np.zeros(n) for k in ("progress", "lin_err2", "yaw_err2", "torque", "work", "steps")}
         pushes = _Pushes(cfg, [30_000 + ep.seed for ep in episodes], enabled=not self.nominal)
@@ -186,7 +192,9 @@ class _Runner:
             alive &= ~(info.fell | info.edge)
             if not alive.any():
                 break
-        return [self._result(ep, twin.mass, fell[i], {k: v[i] for k, v in acc.items()}) for i, ep in enumerate(episodes)]
+        return [
+            self._result(ep, twin.mass, fell[i], {k: v[i] for k, v in acc.items()}) for i, ep in enumerate(episodes)
+        ]
 
     def _result(self, ep: Episode, mass: float, fell: bool, acc: dict[str, float]) -> EpisodeResult:
         steps = max(acc["steps"], 1.0)
@@ -298,16 +306,25 @@ def aggregate(policy: str, results: Sequence[EpisodeResult]) -> list[dict[str, A
         wins = sum(r.success for r in rs)
         lo, hi = wilson_interval(wins, len(rs))
         prog, prog_lo, prog_hi = mean_interval([r.progress for r in rs])
-        rows.append({
-            "policy": policy, "terrain": terrain, "level": level, "episodes": len(rs),
-            "success_rate": wins / len(rs), "success_lo": lo, "success_hi": hi,
-            "progress_m": prog, "progress_lo": prog_lo, "progress_hi": prog_hi,
-            "falls": sum(r.fell for r in rs),
-            "lin_vel_error": float(np.mean([r.lin_vel_error for r in rs])),
-            "yaw_rate_error": float(np.mean([r.yaw_rate_error for r in rs])),
-            "mean_abs_torque": float(np.mean([r.mean_abs_torque for r in rs])),
-            "cost_of_transport": mean_interval([r.cost_of_transport for r in rs])[0],
-        })
+        rows.append(
+            {
+                "policy": policy,
+                "terrain": terrain,
+                "level": level,
+                "episodes": len(rs),
+                "success_rate": wins / len(rs),
+                "success_lo": lo,
+                "success_hi": hi,
+                "progress_m": prog,
+                "progress_lo": prog_lo,
+                "progress_hi": prog_hi,
+                "falls": sum(r.fell for r in rs),
+                "lin_vel_error": float(np.mean([r.lin_vel_error for r in rs])),
+                "yaw_rate_error": float(np.mean([r.yaw_rate_error for r in rs])),
+                "mean_abs_torque": float(np.mean([r.mean_abs_torque for r in rs])),
+                "cost_of_transport": mean_interval([r.cost_of_transport for r in rs])[0],
+            }
+        )
     return rows
 
 
@@ -349,15 +366,20 @@ def plot_success(rows: list[dict[str, Any]], path: str) -> None:
     fig, axes = plt.subplots(nrows, cols, figsize=(3.2 * cols, 2.6 * nrows), squeeze=False, sharey=True)
     for ax, terrain in zip(axes.flat, terrains):
         for policy in policies:
-            sel = sorted((r for r in rows if r["terrain"] == terrain and r["policy"] == policy), key=lambda r: r["level"])
+            sel = sorted(
+                (r for r in rows if r["terrain"] == terrain and r["policy"] == policy), key=lambda r: r["level"]
+            )
             x = [r["level"] for r in sel]
             y = [r["success_rate"] for r in sel]
-            err = [[r["success_rate"] - r["success_lo"] for r in sel], [r["success_hi"] - r["success_rate"] for r in sel]]
+            err = [
+                [r["success_rate"] - r["success_lo"] for r in sel],
+                [r["success_hi"] - r["success_rate"] for r in sel],
+            ]
             ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=policy)
         ax.set_title(terrain)
         ax.set_xlabel("level")
         ax.set_ylim(-0.05, 1.05)
-    for ax in axes.flat[len(terrains):]:
+    for ax in axes.flat[len(terrains) :]:
         ax.axis("off")
     axes[0, 0].set_ylabel("success rate")
     axes[0, 0].legend(fontsize=7)
@@ -371,13 +393,155 @@ def print_table(rows: list[dict[str, Any]]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table("policy", "terrain", "level", "n", "success [95% CI]", "progress [m]", "falls", "v err [m/s]",
-                  "CoT", title="CPU evaluation (C MuJoCo)")
+    table = Table(
+        "policy",
+        "terrain",
+        "level",
+        "n",
+        "success [95% CI]",
+        "progress [m]",
+        "falls",
+        "v err [m/s]",
+        "CoT",
+        title="CPU evaluation (C MuJoCo)",
+    )
     for r in rows:
         table.add_row(
-            r["policy"], r["terrain"], str(r["level"]), str(r["episodes"]),
+            r["policy"],
+            r["terrain"],
+            str(r["level"]),
+            str(r["episodes"]),
             f"{r['success_rate']:.2f} [{r['success_lo']:.2f}, {r['success_hi']:.2f}]",
-            f"{r['progress_m']:.2f}", str(r["falls"]), f"{r['lin_vel_error']:.2f}",
+            f"{r['progress_m']:.2f}",
+            str(r["falls"]),
+            f"{r['lin_vel_error']:.2f}",
             f"{r['cost_of_transport']:.2f}" if math.isfinite(r["cost_of_transport"]) else "-",
         )
-    Console().print(table)
+    Console(width=max(Console().width, 130)).print(table)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# The `train.py eval` run
+
+
+@dataclass(frozen=True)
+class EvalRun:
+    """`train.py eval`: roll policies out in C MuJoCo over the terrain suite (or a user's height map)."""
+
+    policy: tuple[str, ...] = ()
+    """Checkpoint directories (teacher, student or BC; the kind is read from the checkpoint), or `zero` for
+    the standing baseline. Several are compared on the same episodes."""
+    full: bool = False
+    """The full suite: 5 seeds x forward, lateral and turning commands (default: 2 seeds, forward)."""
+    levels: tuple[int, ...] = (0, 3, 5, 7, 9)
+    """Difficulty levels of the suite."""
+    seeds: int = 0
+    """Seeds per (terrain, level, command); 0 = the suite's default."""
+    terrains: tuple[str, ...] = TERRAIN_NAMES
+    """Terrain types of the suite."""
+    nominal: bool = False
+    """No noise, no randomization, no pushes (default: as in training)."""
+    terrain_file: str = ""
+    """Evaluate on this height map instead (.npy of heights in metres, or a grey .png)."""
+    terrain_height: float = 1.0
+    """Height of a .png's full-scale grey level [m]."""
+    terrain_cell: float = 0.1
+    """Metres per cell of --terrain-file."""
+    start: tuple[float, float] | None = None
+    """Start position (x, y) [m] on --terrain-file (default: the map's centre)."""
+    video: str = ""
+    """Render the first episode of the first policy to this .mp4 (needs an OpenGL backend)."""
+    out_dir: str = "runs/eval"
+    """Where suite.json, suite.csv and success.png go."""
+    workers: int = 0
+    """Processes (0 = one per core)."""
+
+
+def episodes_for(run: EvalRun, cfg: EnvConfig) -> tuple[EnvConfig, list[Episode]]:
+    """The episodes of a run and the env config they need (a user map changes the terrain grid)."""
+    from envs import terrain_file
+
+    seeds = run.seeds or None
+    if not run.terrain_file:
+        unknown = sorted(set(run.terrains) - set(TERRAIN_NAMES))
+        if unknown:
+            raise ValueError(f"--terrains: unknown {unknown}; choose from {list(TERRAIN_NAMES)}")
+        bad = [lv for lv in run.levels if not 0 <= lv < cfg.terrain.num_levels]
+        if bad:
+            raise ValueError(f"--levels: {bad} outside 0..{cfg.terrain.num_levels - 1}")
+        return cfg, suite(run.full, run.levels, seeds, None, run.terrains)
+    heights = terrain_file.pad_square(terrain_file.load(run.terrain_file, run.terrain_cell, run.terrain_height))
+    user_cfg = terrain_file.config_for(cfg, heights, run.terrain_cell)
+    start = run.start or (0.0, 0.0)
+    half = user_cfg.terrain.half_extent - user_cfg.edge_margin
+    if max(abs(start[0]), abs(start[1])) >= half:
+        raise ValueError(f"--start {start} is outside the walkable map (|x|, |y| < {half:.2f} m)")
+    name = f"file:{pathlib_name(run.terrain_file)}"
+    commands = tuple(COMMANDS) if run.full else ("forward",)
+    eps = [
+        Episode(terrain=-1, level=0, seed=s, command=c, start=start, heights=heights, terrain_name=name)
+        for c in commands
+        for s in range(seeds or (5 if run.full else 2))
+    ]
+    return user_cfg, eps
+
+
+def pathlib_name(path: str) -> str:
+    import pathlib
+
+    return pathlib.Path(path).name
+
+
+def evaluate(
+    run: EvalRun, cfg: EnvConfig, factories: dict[str, PolicyFactory]
+) -> tuple[list[dict[str, Any]], dict[str, str]]:
+    """Evaluate every named policy on the same episodes; print the table, write the reports."""
+    cfg, episodes = episodes_for(run, cfg)
+    results = {
+        name: run_episodes(cfg, factory, episodes, nominal=run.nominal, workers=run.workers or None)
+        for name, factory in factories.items()
+    }
+    rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
+    print_table(rows)
+    paths = write_report(rows, results, run.out_dir)
+    if run.video:
+        name, factory = next(iter(factories.items()))
+        paths["video"] = render_video(cfg, factory, episodes[0], run.video, nominal=run.nominal) or ""
+    return rows, paths
+
+
+def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str, nominal: bool) -> str | None:
+    """Render one episode with mujoco.Renderer (EGL/OSMesa); None, with a one-line message, if no GL exists."""
+    import mujoco
+
+    from envs.twin import MujocoTwin
+
+    twin = MujocoTwin(cfg, 1)
+    heights = _episode_map(cfg, ep)[None]
+    qpos = twin.home_qpos[None].copy()
+    qpos[0, 0:2] = ep.start
+    qpos[0, 2] += terrain_lib.height_at(
+        np, heights[0], ep.start[0], ep.start[1], cfg.terrain.half_extent, cfg.terrain.cell
+    )
+    obs = twin.reset(heights, [_episode_dr(cfg, ep, nominal)], qpos, np.array([COMMANDS[ep.command]]))
+    try:  # created after reset: the renderer uploads the height field it finds in the model
+        renderer = mujoco.Renderer(twin.models[0], height=360, width=640)
+    except Exception as e:  # no OpenGL context: GLFW, EGL and OSMesa fail in different ways
+        print(f"no video: MuJoCo could not create an OpenGL context ({type(e).__name__}); try MUJOCO_GL=egl or osmesa")
+        return None
+    import mediapy
+
+    policy = factory()
+    frames, first = [], np.ones(1, bool)
+    for t in range(cfg.episode_steps):
+        if HEADING_HOLD[ep.command]:
+            twin.steer_heading(np.zeros(1))
+        obs, info = twin.step(np.asarray(policy(obs, first)))
+        first[:] = False
+        if t % 2 == 0:
+            renderer.update_scene(twin.datas[0], camera="track")
+            frames.append(renderer.render())
+        if info.fell[0] or info.edge[0]:
+            break
+    mediapy.write_video(path, frames, fps=int(round(1 / (2 * cfg.ctrl_dt))))
+    return path

@@ -331,7 +331,9 @@ class Go1Env:
         data0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), self._data0)
         data = data0.replace(**saved["data"])
         metrics = {name: jnp.zeros(n) for name in self._metric_names()}
-        return State(data=data, obs=saved["obs"], reward=saved["reward"], done=saved["done"], metrics=metrics, info=info)
+        return State(
+            data=data, obs=saved["obs"], reward=saved["reward"], done=saved["done"], metrics=metrics, info=info
+        )
 
     # ------------------------------------------------------------------------------------------------
     # Pieces

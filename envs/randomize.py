@@ -61,9 +61,7 @@ def sample(cfg: RandomizationConfig, key: jax.Array) -> DRParams:
         motor_strength=u(k[3], cfg.motor_strength),
         kp_scale=u(k[4], cfg.kp_scale),
         kd_scale=u(k[5], cfg.kd_scale),
-        joint_offset=jax.random.uniform(
-            k[6], (robot.NUM_JOINTS,), minval=-cfg.joint_offset, maxval=cfg.joint_offset
-        ),
+        joint_offset=jax.random.uniform(k[6], (robot.NUM_JOINTS,), minval=-cfg.joint_offset, maxval=cfg.joint_offset),
     )
 
 

@@ -58,9 +58,7 @@ class PhysicsConfig:
     """Nominal PD damping of every joint servo [N*m*s/rad]."""
 
 
-def build_model(
-    physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float
-) -> mujoco.MjModel:
+def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float) -> mujoco.MjModel:
     """Compile the robot with a square height field of `map_cells` x `map_cells` samples.
 
     The height field spans [-half_extent, half_extent]^2 in x and y. MuJoCo stores elevations in [0, 1] scaled

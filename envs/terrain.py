@@ -74,6 +74,8 @@ class TerrainConfig:
     obstacles). Normalized; a zero removes the type."""
     max_init_level: int = 4
     """Envs start at a random level in 0 .. max_init_level (legged_gym starts below 5)."""
+    height_limit: float = 0.0
+    """Bound on |height| the height field can hold [m]; 0 derives it from the generator's formulas."""
 
     @property
     def cells(self) -> int:
@@ -88,6 +90,8 @@ class TerrainConfig:
     @property
     def max_height(self) -> float:
         """Bound on |height| over every type and level [m], which fixes the height field's z scale."""
+        if self.height_limit > 0:
+            return self.height_limit
         rings = math.ceil((self.half_extent - 0.5 * self.platform) / STAIR_TREAD)
         stairs = rings * riser_height(1.0)
         slope = 0.4 * (self.half_extent - 0.5 * self.platform) + 0.5 * rough_slope_amplitude(1.0)
@@ -143,9 +147,7 @@ def _rough(cfg: TerrainConfig, key: jax.Array, amplitude: jax.Array) -> jax.Arra
 def _obstacles(cfg: TerrainConfig, key: jax.Array, height: jax.Array) -> jax.Array:
     """Boxes with random centres, sides and heights; a later box overwrites an earlier one where they overlap."""
     k_centre, k_side, k_height = jax.random.split(key, 3)
-    centre = jax.random.uniform(
-        k_centre, (NUM_OBSTACLES, 2), minval=-cfg.half_extent, maxval=cfg.half_extent
-    )
+    centre = jax.random.uniform(k_centre, (NUM_OBSTACLES, 2), minval=-cfg.half_extent, maxval=cfg.half_extent)
     half_side = 0.5 * jax.random.uniform(k_side, (NUM_OBSTACLES, 2), minval=OBSTACLE_SIDES[0], maxval=OBSTACLE_SIDES[1])
     levels = jnp.array([-1.0, -0.5, 0.5, 1.0])
     box_h = levels[jax.random.randint(k_height, (NUM_OBSTACLES,), 0, 4)] * height

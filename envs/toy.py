@@ -41,7 +41,10 @@ class ToyEnv:
         target = jax.random.uniform(k_target, (self._action_size,), minval=-1.0, maxval=1.0)
         obs = self._obs(k_obs, target)
         info: dict[str, Any] = {
-            "key": k_next, "target": target, "step": jnp.int32(0), "truncation": jnp.float32(0.0),
+            "key": k_next,
+            "target": target,
+            "step": jnp.int32(0),
+            "truncation": jnp.float32(0.0),
             "terminal_obs": obs,
         }
         zero = jnp.float32(0.0)
@@ -65,6 +68,10 @@ class ToyEnv:
         }
         next_obs = jax.tree.map(select, fresh.obs, obs)
         return State(
-            data=state.data, obs=next_obs, reward=reward, done=done.astype(jnp.float32),
-            metrics={"episode/return": reward}, info=next_info,
+            data=state.data,
+            obs=next_obs,
+            reward=reward,
+            done=done.astype(jnp.float32),
+            metrics={"episode/return": reward},
+            info=next_info,
         )

@@ -133,7 +133,9 @@ class MujocoTwin:
         body = geometry.body_depth(np, cfg, self.heights, qpos)
         up_z = 1.0 - 2.0 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2)
         finite = np.isfinite(qpos).all(axis=1) & np.isfinite(self.qvel).all(axis=1)
-        fell = (up_z < cfg.fall_tilt_cos) | (body > 0).any(axis=1) | (shank > cfg.shank_fall_depth).any(axis=1) | ~finite
+        fell = (
+            (up_z < cfg.fall_tilt_cos) | (body > 0).any(axis=1) | (shank > cfg.shank_fall_depth).any(axis=1) | ~finite
+        )
         edge = np.abs(qpos[:, 0:2]).max(axis=1) > cfg.terrain.half_extent - cfg.edge_margin
         info = TwinStep(
             fell=fell,

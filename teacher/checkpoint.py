@@ -146,7 +146,9 @@ class Teacher:
     policy_params: Callable[[networks.TeacherParams, jax.Array], tuple[jax.Array, jax.Array]]  # (action, z)
 
 
-def make_inference(net: networks.ActorCritic) -> Callable[[networks.TeacherParams, jax.Array], tuple[jax.Array, jax.Array]]:
+def make_inference(
+    net: networks.ActorCritic,
+) -> Callable[[networks.TeacherParams, jax.Array], tuple[jax.Array, jax.Array]]:
     """(params, raw privileged obs) -> (deterministic action, latent)."""
 
     def infer(params: networks.TeacherParams, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -196,3 +198,15 @@ def read_resume(path: pathlib.Path, target: dict[str, Any]) -> dict[str, Any]:
         return flax.serialization.from_bytes(target, f.read_bytes())
     except Exception as e:
         raise CheckpointError(f"checkpoint {path}: resume.msgpack is corrupt ({type(e).__name__}: {e})") from e
+
+
+class TeacherEvalPolicy:
+    """The teacher as an evaluation policy (envs.evaluation.Policy): deterministic, reads obs["privileged"]."""
+
+    def __init__(self, path: str | pathlib.Path) -> None:
+        self.teacher = load_teacher(path)
+
+    def __call__(self, obs: dict[str, Any], first: Any) -> Any:
+        import numpy as np
+
+        return np.asarray(self.teacher.policy(jnp.asarray(obs["privileged"])))

@@ -169,15 +169,26 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
         # CALCULATE ADVANTAGES
         next_values = jnp.concatenate([value[1:], last_value[None]], axis=0)
         advantages, targets = losses.compute_gae(
-            traj.reward, value, next_values, traj.done, traj.truncation, value_of(traj.terminal_obs),
-            p.discount, p.gae_lambda,
+            traj.reward,
+            value,
+            next_values,
+            traj.done,
+            traj.truncation,
+            value_of(traj.terminal_obs),
+            p.discount,
+            p.gae_lambda,
         )
 
         # UPDATE NETWORK: epochs x minibatches over the flattened batch
         data = losses.Batch(
-            obs=flat(obs), action=flat(traj.action),
-            log_prob=flat(networks.gaussian_log_prob(mean, log_std, traj.action)), old_mean=flat(mean),
-            old_log_std=flat(log_std), value=flat(value), advantage=flat(advantages), target=flat(targets),
+            obs=flat(obs),
+            action=flat(traj.action),
+            log_prob=flat(networks.gaussian_log_prob(mean, log_std, traj.action)),
+            old_mean=flat(mean),
+            old_log_std=flat(log_std),
+            value=flat(value),
+            advantage=flat(advantages),
+            target=flat(targets),
         )
 
         def epoch(carry: tuple, k: jax.Array):
@@ -302,11 +313,16 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             now, steps = time.perf_counter(), int(ts.env_steps)
             sps = (steps - last_log_steps) / max(now - last_log_time, 1e-9)
             last_log_time, last_log_steps = now, steps
-            levels = curriculum.summary(env_state.info["terrain_type"], env_state.info["terrain_level"],
-                                        cfg.env.terrain.num_levels)
+            levels = curriculum.summary(
+                env_state.info["terrain_type"], env_state.info["terrain_level"], cfg.env.terrain.num_levels
+            )
             summary = {
-                "env_steps": steps, "update": done_updates, "wall_clock_s": wall_offset + now - t_start,
-                "env_steps_per_s": sps, **{k: float(v) for k, v in metrics.items()}, **levels,
+                "env_steps": steps,
+                "update": done_updates,
+                "wall_clock_s": wall_offset + now - t_start,
+                "env_steps_per_s": sps,
+                **{k: float(v) for k, v in metrics.items()},
+                **levels,
             }
             if not all(math.isfinite(v) for v in summary.values()):
                 bad = sorted(k for k, v in summary.items() if not math.isfinite(v))
@@ -316,7 +332,8 @@ def run(cfg: TeacherRun) -> pathlib.Path:
                 )
             log.write(summary)
             bar.set_postfix(
-                sps=f"{sps:,.0f}", reward=f"{summary['episode/return']:.2f}",
+                sps=f"{sps:,.0f}",
+                reward=f"{summary['episode/return']:.2f}",
                 level=f"{levels['curriculum/mean_level']:.2f}",
             )
         bar.update(1)
@@ -326,14 +343,23 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             print(f"\nstopped after {cfg.max_minutes} min at update {done_updates}; continue with --resume")
             break
     bar.close()
-    print(json.dumps({k: summary[k] for k in summary if k.startswith(("episode/", "curriculum/mean", "env_steps"))},
-                     indent=1))
+    print(
+        json.dumps(
+            {k: summary[k] for k in summary if k.startswith(("episode/", "curriculum/mean", "env_steps"))}, indent=1
+        )
+    )
     return ckpt_path
 
 
 def save_checkpoint(
-    run_dir: pathlib.Path, cfg: TeacherRun, ts: TrainState, env_state: envs.State, env: envs.Go1Env,
-    key: jax.Array, summary: dict[str, float], first_update_s: float | None,
+    run_dir: pathlib.Path,
+    cfg: TeacherRun,
+    ts: TrainState,
+    env_state: envs.State,
+    env: envs.Go1Env,
+    key: jax.Array,
+    summary: dict[str, float],
+    first_update_s: float | None,
 ) -> pathlib.Path:
     """Write checkpoint_<update>/ and point LATEST at it (both atomically)."""
     name = f"checkpoint_{int(ts.updates):06d}"
@@ -344,4 +370,3 @@ def save_checkpoint(
         checkpoint.save(path, cfg, ts.params, metrics, resume=resume)
     checkpoint.atomic_write(run_dir / "LATEST", name.encode())
     return path
-

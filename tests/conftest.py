@@ -21,9 +21,7 @@ NUM_ENVS = 4
 def smoke_config() -> envs.EnvConfig:
     """Small maps and short episodes; pushes every 0.5-1 s so a 2 s episode sees one."""
     cfg = envs.smoke()
-    return dataclasses.replace(
-        cfg, randomization=dataclasses.replace(cfg.randomization, push_interval_s=(0.5, 1.0))
-    )
+    return dataclasses.replace(cfg, randomization=dataclasses.replace(cfg.randomization, push_interval_s=(0.5, 1.0)))
 
 
 @pytest.fixture(scope="session")

@@ -17,5 +17,7 @@ def test_restored_state_steps_identically(env: envs.Go1Env, batched: dict, rollo
     np.testing.assert_array_equal(np.asarray(restored.info["hfield"]), np.asarray(state.info["hfield"]))
     action = jax.random.uniform(jax.random.PRNGKey(7), (state.obs["proprio"].shape[0], env.action_size))
     a, b = batched["step"](state, action), batched["step"](restored, action)
-    for x, y in zip(jax.tree.leaves((a.obs, a.reward, a.done, a.data.qpos)), jax.tree.leaves((b.obs, b.reward, b.done, b.data.qpos))):
+    for x, y in zip(
+        jax.tree.leaves((a.obs, a.reward, a.done, a.data.qpos)), jax.tree.leaves((b.obs, b.reward, b.done, b.data.qpos))
+    ):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))

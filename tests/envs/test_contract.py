@@ -108,7 +108,8 @@ def test_terminal_obs_kept_on_truncation(env: envs.Go1Env, rollout: dict) -> Non
             assert not np.allclose(term[s], first[s])
         not_done = np.asarray(state.done) == 0
         np.testing.assert_array_equal(
-            np.asarray(state.info["terminal_obs"]["privileged"])[not_done], np.asarray(state.obs["privileged"])[not_done]
+            np.asarray(state.info["terminal_obs"]["privileged"])[not_done],
+            np.asarray(state.obs["privileged"])[not_done],
         )
     assert truncated_any, "no episode reached its time limit in the rollout"
 

@@ -39,7 +39,11 @@ def test_stays_in_between_and_for_slow_commands() -> None:
 
 def test_top_level_promotion_restarts_at_a_random_level() -> None:
     levels = [
-        int(curriculum.next_level(CFG, jax.random.PRNGKey(i), jnp.int32(9), 10, jnp.float32(3.5), jnp.float32(0.5), 20.0))
+        int(
+            curriculum.next_level(
+                CFG, jax.random.PRNGKey(i), jnp.int32(9), 10, jnp.float32(3.5), jnp.float32(0.5), 20.0
+            )
+        )
         for i in range(40)
     ]
     assert all(0 <= lv <= 9 for lv in levels)

@@ -83,8 +83,10 @@ def test_height_at_matches_mujoco_ray_cast() -> None:
     xy = rng.uniform(-0.95 * half, 0.95 * half, (200, 2))
     geomid = np.zeros(1, np.int32)
     ray = np.array(
-        [5.0 - mujoco.mj_ray(model, data, np.array([x, y, 5.0]), np.array([0, 0, -1.0]), None, 1, -1, geomid)
-         for x, y in xy]
+        [
+            5.0 - mujoco.mj_ray(model, data, np.array([x, y, 5.0]), np.array([0, 0, -1.0]), None, 1, -1, geomid)
+            for x, y in xy
+        ]
     )
     cell = 2 * half / (n - 1)
     ours = terrain.height_at(np, heights, xy[:, 0], xy[:, 1], half, cell)

@@ -37,16 +37,23 @@ def test_truncation_bootstraps_from_the_terminal_observation() -> None:
 
 
 def test_value_targets_are_advantages_plus_values() -> None:
-    adv, target = losses.compute_gae(REWARDS, VALUES, NEXT, jnp.zeros((3, 1)), jnp.zeros((3, 1)),
-                                     jnp.zeros((3, 1)), GAMMA, LAM)
+    adv, target = losses.compute_gae(
+        REWARDS, VALUES, NEXT, jnp.zeros((3, 1)), jnp.zeros((3, 1)), jnp.zeros((3, 1)), GAMMA, LAM
+    )
     np.testing.assert_allclose(np.asarray(target), np.asarray(adv + VALUES), rtol=1e-6)
 
 
 def batch(ratio: float, advantage: list[float]) -> tuple[jnp.ndarray, losses.Batch]:
     n = len(advantage)
     b = losses.Batch(
-        obs=jnp.zeros((n, 1)), action=jnp.zeros((n, 1)), log_prob=jnp.zeros(n), old_mean=jnp.zeros((n, 1)),
-        old_log_std=jnp.zeros((n, 1)), value=jnp.zeros(n), advantage=jnp.array(advantage), target=jnp.zeros(n),
+        obs=jnp.zeros((n, 1)),
+        action=jnp.zeros((n, 1)),
+        log_prob=jnp.zeros(n),
+        old_mean=jnp.zeros((n, 1)),
+        old_log_std=jnp.zeros((n, 1)),
+        value=jnp.zeros(n),
+        advantage=jnp.array(advantage),
+        target=jnp.zeros(n),
     )
     return jnp.full(n, np.log(ratio)), b
 

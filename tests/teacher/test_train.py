@@ -25,8 +25,9 @@ ROOT = pathlib.Path(__file__).parents[2]
 
 
 def toy_run(**ppo: float) -> TeacherRun:
-    p = PPOConfig(num_envs=64, unroll_length=16, num_epochs=4, num_minibatches=4, learning_rate=3e-3,
-                  entropy_coef=0.0, **ppo)
+    p = PPOConfig(
+        num_envs=64, unroll_length=16, num_epochs=4, num_minibatches=4, learning_rate=3e-3, entropy_coef=0.0, **ppo
+    )
     net = NetworkConfig(encoder_hidden=(32,), latent_size=8, policy_hidden=(64,), critic_hidden=(64,), init_std=0.5)
     return TeacherRun(env=envs.smoke(), ppo=p, network=net)
 
@@ -67,8 +68,10 @@ def test_same_seed_same_params_after_two_updates() -> None:
     c, _ = train_toy(2, seed=4)
     for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
-    assert any(not np.array_equal(np.asarray(x), np.asarray(y))
-               for x, y in zip(jax.tree.leaves(a.params.network), jax.tree.leaves(c.params.network)))
+    assert any(
+        not np.array_equal(np.asarray(x), np.asarray(y))
+        for x, y in zip(jax.tree.leaves(a.params.network), jax.tree.leaves(c.params.network))
+    )
 
 
 def test_normalizer_statistics() -> None:
@@ -86,11 +89,15 @@ def test_normalizer_statistics() -> None:
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path: pathlib.Path) -> None:
-    run = validate(dataclasses.replace(toy_run(), network=NetworkConfig(encoder_hidden=(16,), policy_hidden=(16,),
-                                                                          critic_hidden=(16,))))
+    run = validate(
+        dataclasses.replace(
+            toy_run(), network=NetworkConfig(encoder_hidden=(16,), policy_hidden=(16,), critic_hidden=(16,))
+        )
+    )
     net, params = checkpoint.template(run)
-    perturbed = jax.tree.map(lambda x: x + 0.01 * jnp.arange(x.size, dtype=x.dtype).reshape(x.shape) / x.size,
-                             params.network)
+    perturbed = jax.tree.map(
+        lambda x: x + 0.01 * jnp.arange(x.size, dtype=x.dtype).reshape(x.shape) / x.size, params.network
+    )
     params = params.replace(network=perturbed)
     path = checkpoint.save(tmp_path / "ckpt", run, params, {"note": 1.0})
     teacher = checkpoint.load_teacher(path)
