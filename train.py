@@ -2,7 +2,7 @@
 
     python train.py                 the demo (CPU, minutes): what exists of teacher -> student -> evaluation
     python train.py teacher ...     PPO teacher on privileged observations (--smoke: one CPU minute)
-    python train.py student ...     DAgger student from a teacher checkpoint         (issue 4, not yet built)
+    python train.py student --teacher PATH ...   DAgger student (--dagger.mode bc: behaviour cloning)
     python train.py eval --policy PATH [PATH ...]   CPU evaluation suite over terrain types (C MuJoCo)
     python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)
 
@@ -69,16 +69,15 @@ def bench(cfg: Bench) -> None:
     runpy.run_path(str(ROOT / "benchmarks" / "env_throughput.py"), run_name="__main__")
 
 
-NOT_BUILT = {"student": 4}  # subcommand -> the issue that builds it
-
-
 def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
-    """(env config, {name: picklable policy factory}) for `train.py eval`; checks every observation layout."""
+    """(env config, {name: picklable policy factory}) for `train.py eval`; the kind (teacher, student, bc) is
+    read from each checkpoint, and every observation layout must match the evaluation env's."""
     import functools
     import json
 
     import envs
     from envs import evaluation, observations
+    from student import checkpoint as student_ckpt
     from teacher import checkpoint as teacher_ckpt
 
     if not paths:
@@ -89,40 +88,45 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
             factories["zero"] = evaluation.zero_policy
             continue
         config = pathlib.Path(path) / "config.json"
-        kind = json.loads(config.read_text()).get("kind") if config.is_file() else None
-        if kind != "teacher":
-            try:
-                teacher_ckpt.read_config(pathlib.Path(path))  # raises the clear message for a missing/corrupt path
-            except teacher_ckpt.CheckpointError as e:
-                raise SystemExit(f"eval: {e}") from None
-        run, layout = teacher_ckpt.read_config(pathlib.Path(path))
-        env_cfg = env_cfg or run.env
+        try:
+            kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
+            if kind in student_ckpt.KINDS:
+                _, teacher_run, _, layout = student_ckpt.read_config(pathlib.Path(path))
+                run_env, policy_cls = teacher_run.env, student_ckpt.StudentEvalPolicy
+            else:
+                run, layout = teacher_ckpt.read_config(pathlib.Path(path))
+                run_env, policy_cls = run.env, teacher_ckpt.TeacherEvalPolicy
+        except (teacher_ckpt.CheckpointError, json.JSONDecodeError) as e:
+            raise SystemExit(f"eval: {e}") from None
+        env_cfg = env_cfg or run_env
         expected = {k: list(v) for k, v in observations.layout(env_cfg).items()}
         if layout != expected:
             raise SystemExit(
                 f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "
                 f"has {expected['privileged']}; evaluate policies of one env config together"
             )
-        factories[pathlib.Path(path).name or path] = functools.partial(teacher_ckpt.TeacherEvalPolicy, path)
+        name = pathlib.Path(path).name or path
+        factories[name if name not in factories else path] = functools.partial(policy_cls, path)
     return env_cfg or envs.rough(), factories
 
 
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-    if argv and argv[0] in NOT_BUILT:
-        raise SystemExit(
-            f"`train.py {argv[0]}` is not built yet (issue {NOT_BUILT[argv[0]]}); `python train.py` runs what exists."
-        )
     from envs.evaluation import EvalRun
+    from student.config import StudentRun
     from teacher.config import TeacherRun
 
-    subcommands = {"demo": Demo, "teacher": TeacherRun, "eval": EvalRun, "bench": Bench}
+    subcommands = {"demo": Demo, "teacher": TeacherRun, "student": StudentRun, "eval": EvalRun, "bench": Bench}
     cfg = Demo() if not argv else tyro.extras.subcommand_cli_from_dict(subcommands, args=argv)
     if isinstance(cfg, Demo):
         demo(cfg)
     elif isinstance(cfg, TeacherRun):
         from teacher.train import run
+
+        run(cfg)
+    elif isinstance(cfg, StudentRun):
+        from student.dagger import run
 
         run(cfg)
     elif isinstance(cfg, EvalRun):

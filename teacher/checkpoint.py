@@ -56,30 +56,20 @@ def atomic_write(path: pathlib.Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def save(
-    path: pathlib.Path,
-    run: TeacherRun,
-    params: networks.TeacherParams,
-    metrics: dict[str, Any],
-    resume: dict[str, Any] | None = None,
-) -> pathlib.Path:
-    """Write a checkpoint directory atomically (it must not exist yet)."""
+def write_dir(path: pathlib.Path, files: dict[str, bytes]) -> pathlib.Path:
+    """Write a checkpoint directory atomically: every file under a temporary name, then one rename.
+
+    The directory must not exist yet (checkpoints are never overwritten in place)."""
     path = pathlib.Path(path)
     if path.exists():
         raise CheckpointError(f"{path} already exists; checkpoints are never overwritten")
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     if tmp.exists():
         shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
     try:
-        config = {"format_version": FORMAT_VERSION, "kind": KIND, "run": configio.to_dict(run)}
-        _fsync_write(tmp / "config.json", json.dumps(config, indent=1).encode())
-        layout = {k: [[n, s] for n, s in v] for k, v in observations.layout(run.env).items()}
-        _fsync_write(tmp / "obs_layout.json", json.dumps(layout, indent=1).encode())
-        _fsync_write(tmp / "params.msgpack", flax.serialization.to_bytes(jax.device_get(params)))
-        _fsync_write(tmp / "metrics.json", json.dumps(metrics, indent=1, default=float).encode())
-        if resume is not None:
-            _fsync_write(tmp / "resume.msgpack", flax.serialization.to_bytes(jax.device_get(resume)))
+        tmp.mkdir(parents=True)
+        for name, data in files.items():
+            _fsync_write(tmp / name, data)
         os.replace(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -87,26 +77,66 @@ def save(
     return path
 
 
-def read_config(path: pathlib.Path) -> tuple[TeacherRun, dict[str, list[tuple[str, int]]]]:
-    """The run config and the observation layout stored in a checkpoint, with clear errors."""
+def layout_json(env: Any) -> bytes:
+    """The observation layout of an env config, as stored in obs_layout.json."""
+    return json.dumps({k: [[n, s] for n, s in v] for k, v in observations.layout(env).items()}, indent=1).encode()
+
+
+def save(
+    path: pathlib.Path,
+    run: TeacherRun,
+    params: networks.TeacherParams,
+    metrics: dict[str, Any],
+    resume: dict[str, Any] | None = None,
+) -> pathlib.Path:
+    """Write a teacher checkpoint directory atomically (it must not exist yet)."""
+    config = {"format_version": FORMAT_VERSION, "kind": KIND, "run": configio.to_dict(run)}
+    files = {
+        "config.json": json.dumps(config, indent=1).encode(),
+        "obs_layout.json": layout_json(run.env),
+        "params.msgpack": flax.serialization.to_bytes(jax.device_get(params)),
+        "metrics.json": json.dumps(metrics, indent=1, default=float).encode(),
+    }
+    if resume is not None:
+        files["resume.msgpack"] = flax.serialization.to_bytes(jax.device_get(resume))
+    return write_dir(path, files)
+
+
+def read_json_files(path: pathlib.Path, required: tuple[str, ...], what: str) -> dict[str, Any]:
+    """Parse the JSON files of a checkpoint directory with one-line errors (`what` describes a valid one)."""
     path = pathlib.Path(path)
     if not path.is_dir():
-        raise CheckpointError(f"no checkpoint at {path}: {describe()}")
-    missing = [f for f in FILES if not (path / f).is_file()]
+        raise CheckpointError(f"no checkpoint at {path}: {what}")
+    missing = [f for f in required if not (path / f).is_file()]
     if missing:
-        raise CheckpointError(f"checkpoint {path} is incomplete (missing {', '.join(missing)}): {describe()}")
-    try:
-        config = json.loads((path / "config.json").read_text())
-        layout = json.loads((path / "obs_layout.json").read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise CheckpointError(f"checkpoint {path} has an unreadable JSON file ({e}); re-export or retrain it") from e
-    if config.get("kind") != KIND:
-        raise CheckpointError(f"{path} holds a {config.get('kind')!r} checkpoint, not a teacher: {describe()}")
+        raise CheckpointError(f"checkpoint {path} is incomplete (missing {', '.join(missing)}): {what}")
+    out = {}
+    for name in required:
+        if name.endswith(".json"):
+            try:
+                out[name] = json.loads((path / name).read_text())
+            except (json.JSONDecodeError, UnicodeDecodeError) as e:
+                raise CheckpointError(f"checkpoint {path}: {name} is unreadable ({e}); re-export or retrain it") from e
+    return out
+
+
+def check_header(path: pathlib.Path, config: dict[str, Any], kinds: tuple[str, ...], what: str) -> None:
+    """The kind and format version of a checkpoint's config.json."""
+    if config.get("kind") not in kinds:
+        raise CheckpointError(f"{path} holds a {config.get('kind')!r} checkpoint, not {' or '.join(kinds)}: {what}")
     if config.get("format_version") != FORMAT_VERSION:
         raise CheckpointError(
             f"{path} has checkpoint format version {config.get('format_version')}; this code reads version "
             f"{FORMAT_VERSION}. Retrain, or use the lbc-quadruped release that wrote it"
         )
+
+
+def read_config(path: pathlib.Path) -> tuple[TeacherRun, dict[str, list[tuple[str, int]]]]:
+    """The run config and the observation layout stored in a teacher checkpoint, with clear errors."""
+    path = pathlib.Path(path)
+    files = read_json_files(path, FILES, describe())
+    config, layout = files["config.json"], files["obs_layout.json"]
+    check_header(path, config, (KIND,), describe())
     try:
         run = configio.from_dict(TeacherRun, config["run"], "run")
     except (ConfigError, TypeError, KeyError) as e:

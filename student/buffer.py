@@ -1,0 +1,94 @@
+"""The DAgger aggregation buffer, device-resident: D <- D U D_i, stored as frames, not windows.
+
+The unit of storage is a *segment*: one env's rollout of one iteration, T labelled steps, with the H-1 frames of
+history that preceded it. A frame with its labels is ~0.4 KB where a 1 s window would be ~9 KB, so windows are
+rebuilt at sample time: the window of step t is frames[t : t + H], with every position before the start of
+t's episode replaced by the episode's first frame -- exactly what the rollout's history showed the student
+(`student.networks.push_frame`), and never a frame of the previous episode.
+
+While D fits, it holds the exact union of D_1..D_k. Beyond capacity it keeps either a uniform sample of every
+segment ever offered (reservoir sampling, Vitter's Algorithm R, one segment at a time so the result is exact)
+or the newest segments (a ring).
+"""
+
+from __future__ import annotations
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+
+@flax.struct.dataclass
+class Segments:
+    """A batch of segments [S, ...] from one rollout."""
+
+    frames: jax.Array  # [S, H - 1 + T, P] raw proprio frames
+    episode_step: jax.Array  # [S, T] steps since the episode began, for each labelled step
+    action: jax.Array  # [S, T, A] teacher action labels
+    latent: jax.Array  # [S, T, Z] teacher latent labels
+
+
+@flax.struct.dataclass
+class Buffer:
+    """Capacity C segments."""
+
+    data: Segments  # [C, ...]
+    size: jax.Array  # int32: filled slots
+    seen: jax.Array  # int32: segments ever offered
+
+
+def empty(capacity: int, history: int, steps: int, proprio: int, action: int, latent: int) -> Buffer:
+    data = Segments(
+        frames=jnp.zeros((capacity, history - 1 + steps, proprio), jnp.float32),
+        episode_step=jnp.zeros((capacity, steps), jnp.int32),
+        action=jnp.zeros((capacity, steps, action), jnp.float32),
+        latent=jnp.zeros((capacity, steps, latent), jnp.float32),
+    )
+    return Buffer(data=data, size=jnp.int32(0), seen=jnp.int32(0))
+
+
+def capacity(buf: Buffer) -> int:
+    return buf.data.frames.shape[0]
+
+
+def add(buf: Buffer, new: Segments, key: jax.Array, reservoir: bool) -> Buffer:
+    """Offer every segment of `new`, in order."""
+    cap = capacity(buf)
+
+    def offer(b: Buffer, x: tuple[Segments, jax.Array]) -> tuple[Buffer, None]:
+        seg, k = x
+        if reservoir:
+            j = jax.random.randint(k, (), 0, jnp.maximum(b.seen + 1, 1))  # uniform in [0, seen]
+            slot = jnp.where(b.seen < cap, b.seen, j)
+            keep = (b.seen < cap) | (j < cap)
+        else:
+            slot, keep = b.seen % cap, jnp.bool_(True)
+        slot = jnp.clip(slot, 0, cap - 1)
+        # Rewrite the slot with itself when the segment is not kept: O(segment) per offer, in place.
+        data = jax.tree.map(lambda store, s: store.at[slot].set(jnp.where(keep, s, store[slot])), b.data, seg)
+        return Buffer(data=data, size=jnp.minimum(b.size + 1, cap), seen=b.seen + 1), None
+
+    n = new.frames.shape[0]
+    buf, _ = jax.lax.scan(offer, buf, (new, jax.random.split(key, n)))
+    return buf
+
+
+def windows(data: Segments, seg: jax.Array, t: jax.Array, history: int) -> jax.Array:
+    """History windows [M, H, P] for (segment, step) pairs [M]; see the module docstring for the rule."""
+    start = t + (history - 1) - data.episode_step[seg, t]  # position of the episode's first frame
+    pos = t[:, None] + jnp.arange(history)[None]  # [M, H] positions in the segment's frame array
+    pos = jnp.maximum(pos, start[:, None])
+    return data.frames[seg[:, None], pos]
+
+
+def sample(buf: Buffer, key: jax.Array, n: int, history: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """n (window, action label, latent label) triples, uniform over the filled frames of the buffer."""
+    k_seg, k_t = jax.random.split(key)
+    steps = buf.data.action.shape[1]
+    seg = jax.random.randint(k_seg, (n,), 0, jnp.maximum(buf.size, 1))
+    t = jax.random.randint(k_t, (n,), 0, steps)
+    return windows(buf.data, seg, t, history), buf.data.action[seg, t], buf.data.latent[seg, t]
+
+
+def nbytes(buf: Buffer) -> int:
+    return sum(x.size * x.dtype.itemsize for x in jax.tree.leaves(buf.data))

@@ -1,0 +1,162 @@
+"""Student configuration: frozen dataclasses, a docstring on every field, presets as functions."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from envs.config import ConfigError
+
+BETA_SCHEDULES = ("indicator", "exponential", "linear", "constant")
+
+
+@dataclass(frozen=True)
+class StudentNetworkConfig:
+    """Temporal-conv encoder over the proprio history -> latent estimate; policy head on [proprio, latent]."""
+
+    history_len: int = 50
+    """Proprio frames in the window (50 = 1 s at 50 Hz; up to 100 = 2 s, Lee et al.'s deployed length)."""
+    channels: int = 32
+    """Channels of every temporal conv layer."""
+    kernel: int = 5
+    """Temporal kernel size (Lee et al.: 5)."""
+    dilations: tuple[int, ...] = (1, 2, 4)
+    """Dilation of each causal conv layer, each followed by a stride-2 conv (Lee et al.'s TCN)."""
+    head_from_teacher: bool = True
+    """Initialise the policy head from the teacher's policy MLP (Lee et al. copy it)."""
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """DAgger (Ross et al. 2011) with the teacher as expert."""
+
+    mode: str = "dagger"
+    """`dagger` (the mixture drives) or `bc` (the teacher drives every rollout: behaviour cloning, same budget)."""
+    num_envs: int = 4096
+    """Parallel envs of each rollout."""
+    rollout_length: int = 100
+    """Steps per env per iteration; D_i holds num_envs * rollout_length labelled frames."""
+    iterations: int = 10
+    """DAgger iterations N (the first is behaviour cloning when beta_1 = 1)."""
+    beta_schedule: str = "indicator"
+    """`indicator` (beta_1 = 1, then 0), `exponential` (p^(i-1)), `linear` (1 -> 0 over the run), `constant`."""
+    beta_p: float = 0.5
+    """p of the exponential schedule, or the value of the constant one."""
+    student_noise: float = 0.0
+    """Std of Gaussian noise added to the student's action when it drives (exploration)."""
+    buffer_frames: int = 20_000_000
+    """Capacity of the aggregation buffer in frames (a frame with its labels is ~0.4 KB)."""
+    reservoir: bool = True
+    """Beyond capacity keep a uniform sample of everything seen (reservoir sampling over rollout segments);
+    False keeps the newest."""
+    holdout_fraction: float = 0.05
+    """Share of each iteration's envs whose frames are held out (never trained on) for the held-out loss."""
+    num_epochs: float = 4.0
+    """SGD steps per iteration = num_epochs * (frames of one iteration) / minibatch_size, sampled from all of D."""
+    minibatch_size: int = 8192
+    """Frames per SGD step."""
+    learning_rate: float = 5e-4
+    """Adam learning rate (Lee et al.'s student)."""
+    latent_coef: float = 1.0
+    """lambda of the latent loss ||z_student - z_teacher||^2."""
+    proximal_coef: float = 0.0
+    """eta of the proximal term eta ||theta - theta_i||^2 (the regularized leader of FTRL); 0 = plain FTL."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip."""
+    eval_envs: int = 512
+    """Envs of the held-out task rollout that scores every iterate (student alone, deterministic)."""
+    eval_steps: int = 500
+    """Steps of that rollout (10 s)."""
+    regret_segments: int = 64
+    """Held-out segments kept per iteration to fill the loss matrix L[i, j] (iterate j on D_i)."""
+
+
+@dataclass(frozen=True)
+class StudentRun:
+    """One student distillation run."""
+
+    teacher: str = "checkpoints/teacher"
+    """Teacher checkpoint directory; the student uses its env config."""
+    dagger: DaggerConfig = field(default_factory=DaggerConfig)
+    network: StudentNetworkConfig = field(default_factory=StudentNetworkConfig)
+    seed: int = 0
+    """Seed of every random draw."""
+    run_dir: str = "runs/student"
+    """Where iterates, best/, final/, logs and the metrics CSV go."""
+    resume: bool = False
+    """Continue from run_dir's latest iterate (same config required)."""
+    save_buffer_mb: float = 256.0
+    """Save the aggregation buffer with each checkpoint when it is smaller than this (exact resume); larger
+    buffers save only their metadata and a resumed run starts aggregating anew."""
+    smoke: bool = False
+    """A tiny preset that runs end to end on a CPU in about a minute (overrides sizes)."""
+
+
+def smoke(run: StudentRun) -> StudentRun:
+    """Shrink to CPU scale: 4 envs, 2 iterations of 16 steps, a short history."""
+    d = dataclasses.replace(
+        run.dagger,
+        num_envs=4,
+        rollout_length=16,
+        iterations=2,
+        buffer_frames=4096,
+        minibatch_size=32,
+        eval_envs=4,
+        eval_steps=20,
+        regret_segments=2,
+        holdout_fraction=0.25,
+    )
+    n = dataclasses.replace(run.network, history_len=8, channels=8, dilations=(1, 2))
+    return dataclasses.replace(run, dagger=d, network=n, smoke=False)
+
+
+def beta(cfg: DaggerConfig, i: int) -> float:
+    """beta_i for iteration i = 1..N."""
+    if cfg.mode == "bc":
+        return 1.0
+    if cfg.beta_schedule == "indicator":
+        return 1.0 if i == 1 else 0.0
+    if cfg.beta_schedule == "exponential":
+        return cfg.beta_p ** (i - 1)
+    if cfg.beta_schedule == "linear":
+        return 1.0 - (i - 1) / max(cfg.iterations - 1, 1)
+    return cfg.beta_p
+
+
+def _check(ok: bool, name: str, message: str) -> None:
+    if not ok:
+        raise ConfigError(f"{name}: {message}")
+
+
+def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
+    """Raise ConfigError naming the first invalid field; `episode_steps` bounds the history length."""
+    d, n = run.dagger, run.network
+    _check(d.mode in ("dagger", "bc"), "dagger.mode", f"must be 'dagger' or 'bc', got {d.mode!r}")
+    _check(d.beta_schedule in BETA_SCHEDULES, "dagger.beta_schedule", f"must be one of {BETA_SCHEDULES}")
+    _check(0.0 <= d.beta_p <= 1.0, "dagger.beta_p", f"beta must be in [0, 1] (e.g. 0.5), got {d.beta_p}")
+    for name in ("num_envs", "rollout_length", "iterations", "minibatch_size", "eval_envs", "eval_steps"):
+        value = getattr(d, name)
+        _check(value >= 1, f"dagger.{name}", f"must be a positive integer, got {value}")
+    _check(d.num_epochs > 0, "dagger.num_epochs", f"must be > 0 (e.g. 4), got {d.num_epochs}")
+    _check(d.learning_rate > 0, "dagger.learning_rate", f"must be > 0 (e.g. 5e-4), got {d.learning_rate}")
+    _check(d.student_noise >= 0, "dagger.student_noise", f"must be >= 0, got {d.student_noise}")
+    _check(d.latent_coef >= 0 and d.proximal_coef >= 0, "dagger.latent_coef", "latent/proximal coefs must be >= 0")
+    _check(0.0 <= d.holdout_fraction < 1.0, "dagger.holdout_fraction", f"must be in [0, 1), got {d.holdout_fraction}")
+    train_envs = d.num_envs - int(round(d.holdout_fraction * d.num_envs))
+    _check(train_envs >= 1, "dagger.holdout_fraction", "leaves no env to train on; lower it or add envs")
+    _check(
+        d.buffer_frames >= train_envs * d.rollout_length,
+        "dagger.buffer_frames",
+        f"must hold at least one iteration ({train_envs * d.rollout_length} frames), got {d.buffer_frames}",
+    )
+    _check(n.history_len >= 1, "network.history_len", f"must be >= 1 (e.g. 50), got {n.history_len}")
+    if episode_steps is not None:
+        _check(
+            n.history_len <= episode_steps,
+            "network.history_len",
+            f"{n.history_len} frames is longer than an episode ({episode_steps} steps); e.g. 50",
+        )
+    _check(n.channels >= 1 and n.kernel >= 1, "network.channels", "channels and kernel must be >= 1")
+    _check(all(x >= 1 for x in n.dilations), "network.dilations", f"must be >= 1, got {n.dilations}")
+    _check(run.save_buffer_mb >= 0, "save_buffer_mb", f"must be >= 0, got {run.save_buffer_mb}")
+    return run

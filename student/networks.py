@@ -1,0 +1,104 @@
+"""Student network (flax): a temporal-conv encoder over the last H proprio frames estimates the teacher's latent;
+a policy head with the teacher's policy-MLP shape maps [current proprio, estimated latent] to an action.
+
+`student(params, history) -> (action, z_hat)` is the interface; `history` is [..., H, proprio] of raw (noisy)
+proprioceptive observations, oldest first. Frames are standardized with the teacher's observation statistics
+for the proprio slices (frozen), so a head copied from the teacher sees the input scale it was trained on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import flax.linen as nn
+import flax.struct
+import jax
+import jax.numpy as jnp
+
+from student.config import StudentNetworkConfig
+from teacher.config import NetworkConfig
+from teacher.networks import MLP, TeacherParams
+
+
+class TCNEncoder(nn.Module):
+    """Lee et al. 2020's TCN: per-frame embedding, then causal dilated convs each followed by a stride-2 conv."""
+
+    cfg: StudentNetworkConfig
+    latent_size: int
+
+    @nn.compact
+    def __call__(self, history: jax.Array) -> jax.Array:
+        c = self.cfg
+        x = nn.elu(nn.Dense(c.channels)(history))  # [..., H, C]
+        for d in c.dilations:
+            x = nn.elu(nn.Conv(c.channels, (c.kernel,), kernel_dilation=(d,), padding="CAUSAL")(x))
+            if x.shape[-2] >= 2:
+                x = nn.elu(nn.Conv(c.channels, (2,), strides=(2,), padding="VALID")(x))
+        x = x.reshape((*x.shape[:-2], -1))
+        return nn.Dense(self.latent_size)(nn.elu(nn.Dense(128)(x)))
+
+
+class Student(nn.Module):
+    """history [..., H, P] (standardized) -> (action [..., A], z_hat [..., Z])."""
+
+    cfg: StudentNetworkConfig
+    teacher_net: NetworkConfig
+    action_size: int
+
+    def setup(self) -> None:
+        self.encoder = TCNEncoder(self.cfg, self.teacher_net.latent_size)
+        # Same shape (and module) as the teacher's policy MLP, so its weights can be copied in.
+        self.head = MLP(self.teacher_net.policy_hidden, self.action_size, out_scale=0.01)
+
+    def __call__(self, history: jax.Array) -> tuple[jax.Array, jax.Array]:
+        z = self.encoder(history)
+        action = self.head(jnp.concatenate([history[..., -1, :], z], axis=-1))
+        return action, z
+
+
+@flax.struct.dataclass
+class StudentParams:
+    """Weights and the (frozen) standardization of proprio frames."""
+
+    network: dict
+    obs_mean: jax.Array  # [P]
+    obs_std: jax.Array  # [P]
+
+
+def make_network(cfg: StudentNetworkConfig, teacher_net: NetworkConfig, action_size: int) -> Student:
+    return Student(cfg=cfg, teacher_net=teacher_net, action_size=action_size)
+
+
+def init_params(
+    net: Student, key: jax.Array, proprio_size: int, teacher: TeacherParams, head_from_teacher: bool
+) -> StudentParams:
+    """Fresh encoder; the head copied from the teacher's policy MLP if asked; the teacher's proprio statistics."""
+    weights = net.init(key, jnp.zeros((1, net.cfg.history_len, proprio_size)))
+    if head_from_teacher:
+        params = dict(weights["params"])
+        params["head"] = jax.tree.map(jnp.asarray, teacher.network["params"]["policy"])
+        weights = {**weights, "params": params}
+    stats = teacher.normalizer
+    return StudentParams(
+        network=weights,
+        obs_mean=jnp.asarray(stats.mean[:proprio_size]),
+        obs_std=jnp.asarray(stats.std[:proprio_size]),
+    )
+
+
+def make_apply(net: Student) -> Callable[[StudentParams, jax.Array], tuple[jax.Array, jax.Array]]:
+    """(params, raw history [..., H, P]) -> (action, z_hat); standardized and clipped like the teacher's input."""
+
+    def apply(params: StudentParams, history: jax.Array) -> tuple[jax.Array, jax.Array]:
+        x = jnp.clip((history - params.obs_mean) / params.obs_std, -5.0, 5.0)
+        return net.apply(params.network, x)
+
+    return apply
+
+
+def push_frame(history: jax.Array, frame: jax.Array, reset: jax.Array) -> jax.Array:
+    """Append a frame [B, P] to histories [B, H, P]; where `reset` [B], the window becomes the frame repeated
+    (an episode's history never reaches into the previous episode)."""
+    rolled = jnp.concatenate([history[:, 1:], frame[:, None]], axis=1)
+    fresh = jnp.broadcast_to(frame[:, None], history.shape)
+    return jnp.where(reset[:, None, None], fresh, rolled)

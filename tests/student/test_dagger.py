@@ -1,0 +1,179 @@
+"""DAgger end to end on the smoke env with a dummy teacher (random weights): the student imitates it."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from student import buffer as buffer_lib
+from student import checkpoint as student_ckpt
+from student import dagger, networks
+from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, validate
+from teacher import checkpoint as teacher_ckpt
+from teacher.config import NetworkConfig, TeacherRun
+from tests.conftest import smoke_config
+
+ROOT = pathlib.Path(__file__).parents[2]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def dummy_teacher(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    """A teacher checkpoint for the smoke env with random weights and unit normalizer statistics."""
+    run = TeacherRun(
+        env=smoke_config(),
+        network=NetworkConfig(encoder_hidden=(32,), latent_size=8, policy_hidden=(32, 32), critic_hidden=(32,)),
+    )
+    _, params = teacher_ckpt.template(run)
+    weights = jax.tree.map(lambda x: x * 30.0 if x.ndim == 2 and x.shape[-1] == 12 else x, params.network)
+    path = tmp_path_factory.mktemp("teacher") / "teacher"
+    return teacher_ckpt.save(path, run, params.replace(network=weights), {"env_steps": 1000})
+
+
+def small_run(teacher: pathlib.Path, run_dir: pathlib.Path, **dagger_kw: object) -> StudentRun:
+    d = DaggerConfig(
+        num_envs=4,
+        rollout_length=64,
+        iterations=3,
+        buffer_frames=4096,
+        minibatch_size=64,
+        num_epochs=8.0,
+        learning_rate=3e-3,
+        eval_envs=4,
+        eval_steps=20,
+        regret_segments=1,
+        holdout_fraction=0.25,
+        beta_schedule="exponential",
+        beta_p=0.3,
+        **dagger_kw,
+    )
+    n = StudentNetworkConfig(history_len=8, channels=16, dilations=(1, 2))
+    return StudentRun(teacher=str(teacher), dagger=d, network=n, run_dir=str(run_dir))
+
+
+@pytest.fixture(scope="module")
+def distilled(dummy_teacher: pathlib.Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    before = hashlib.sha256((dummy_teacher / "params.msgpack").read_bytes()).hexdigest()
+    run_dir = tmp_path_factory.mktemp("student")
+    summary = dagger.run(small_run(dummy_teacher, run_dir))
+    with open(run_dir / "metrics.csv") as f:
+        import csv
+
+        rows = list(csv.DictReader(f))
+    return {"dir": run_dir, "summary": summary, "rows": rows, "teacher_hash": before}
+
+
+def test_loss_falls_and_the_student_changes(distilled: dict) -> None:
+    rows = distilled["rows"][1:]  # row 0 scores the initial student
+    held = [float(r["loss/heldout"]) for r in rows]
+    on_policy = [float(r["loss/on_policy"]) for r in rows]
+    assert held[-1] < 0.7 * on_policy[0], (on_policy, held)
+    first = student_ckpt.load_student(distilled["dir"] / "iterate_001").params
+    final = student_ckpt.load_student(distilled["dir"] / "final").params
+    changed = [
+        not np.array_equal(np.asarray(a), np.asarray(b))
+        for a, b in zip(jax.tree.leaves(first.network), jax.tree.leaves(final.network))
+    ]
+    assert all(changed)
+
+
+def test_teacher_is_bit_identical(distilled: dict, dummy_teacher: pathlib.Path) -> None:
+    after = hashlib.sha256((dummy_teacher / "params.msgpack").read_bytes()).hexdigest()
+    assert after == distilled["teacher_hash"]
+
+
+def test_teacher_action_fraction_follows_beta(distilled: dict) -> None:
+    rows = distilled["rows"][1:]
+    fractions = [float(r["rollout/teacher_action_fraction"]) for r in rows]
+    # exponential schedule, p = 0.3: beta = 1, 0.3, 0.09; 4 envs x 64 steps = 256 draws (sd <= 0.029)
+    np.testing.assert_allclose(fractions, [1.0, 0.3, 0.09], atol=0.1)
+    assert fractions[0] == 1.0
+
+
+def test_best_iterate_is_the_best_scored_one(distilled: dict) -> None:
+    rows = distilled["rows"]
+    scores = {int(float(r["iterate"])): float(r["task/reward_per_step"]) for r in rows}
+    best = max(scores, key=scores.get)
+    assert distilled["summary"]["best_iterate"] == best
+    best_params = (distilled["dir"] / "best" / "params.msgpack").read_bytes()
+    assert best_params == (distilled["dir"] / f"iterate_{best:03d}" / "params.msgpack").read_bytes()
+    summary = json.loads((distilled["dir"] / "summary.json").read_text())
+    assert np.asarray(summary["loss_matrix"]).shape == (3, 4)  # D_1..D_3 x iterates 1..4
+    assert (distilled["dir"] / "dagger.png").is_file()
+
+
+def test_checkpoint_round_trip(distilled: dict) -> None:
+    loaded = student_ckpt.load_student(distilled["dir"] / "final")
+    history = jax.random.normal(jax.random.PRNGKey(0), (3, 8, 45))
+    a1, z1 = loaded.apply(loaded.params, history)
+    again = student_ckpt.load_student(distilled["dir"] / "final")
+    a2, z2 = again.apply(again.params, history)
+    np.testing.assert_array_equal(np.asarray(a1), np.asarray(a2))
+    assert a1.shape == (3, 12) and z1.shape == (3, 8) and loaded.kind == "student"
+
+
+def test_rollout_windows_are_the_histories_the_student_saw(dummy_teacher: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    run = validate(small_run(dummy_teacher, tmp_path))
+    teacher = teacher_ckpt.load_teacher(dummy_teacher)
+    env = envs.Go1Env(teacher.run.env)
+    fns = dagger.make_dagger(env, teacher, run)
+    fs, rs = jax.jit(fns.init)(jax.random.PRNGKey(0))
+    rs, segs, _ = jax.jit(fns.collect)(fs.params, rs, jax.random.PRNGKey(1), jnp.float32(0.5))
+    h, steps = run.network.history_len, run.dagger.rollout_length
+    assert (np.asarray(segs.episode_step) == 0).any(), "no episode ended inside the rollout"
+    hist = segs.frames[:, :h]
+    for t in range(steps):
+        if t > 0:
+            hist = networks.push_frame(hist, segs.frames[:, h - 1 + t], segs.episode_step[:, t] == 0)
+        got = buffer_lib.windows(segs, jnp.arange(4), jnp.full(4, t), h)
+        np.testing.assert_array_equal(np.asarray(got), np.asarray(hist))
+
+
+def test_bc_mode_never_lets_the_student_drive() -> None:
+    d = DaggerConfig(mode="bc", iterations=5)
+    assert [beta(d, i) for i in range(1, 6)] == [1.0] * 5
+    d = DaggerConfig(beta_schedule="linear", iterations=5)
+    assert [beta(d, i) for i in range(1, 6)] == [1.0, 0.75, 0.5, 0.25, 0.0]
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [({"beta_p": 1.5}, "dagger.beta_p"), ({"num_envs": 0}, "dagger.num_envs"), ({"mode": "x"}, "dagger.mode")],
+)
+def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
+    bad = dataclasses.replace(StudentRun(), dagger=dataclasses.replace(DaggerConfig(), **change))
+    with pytest.raises(envs.ConfigError, match=field.replace(".", r"\.")):
+        validate(bad)
+    long = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(history_len=2000))
+    with pytest.raises(envs.ConfigError, match="history_len"):
+        validate(long, episode_steps=1000)
+
+
+def test_cli_smoke_end_to_end(dummy_teacher: pathlib.Path, tmp_path: pathlib.Path) -> None:
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    cmd = [
+        sys.executable,
+        str(ROOT / "train.py"),
+        "student",
+        "--smoke",
+        "--teacher",
+        str(dummy_teacher),
+        "--run-dir",
+        str(tmp_path),
+    ]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert {p.name for p in tmp_path.iterdir()} >= {"best", "final", "metrics.csv", "summary.json", "resume.json"}
+    bad = subprocess.run([*cmd[:4], "--teacher", str(tmp_path / "missing")], capture_output=True, text=True, env=env)
+    assert bad.returncode != 0 and "no checkpoint at" in bad.stderr and "Traceback" not in bad.stderr
