@@ -24,16 +24,18 @@ ROOT = pathlib.Path(__file__).resolve().parent
 
 @dataclass(frozen=True)
 class Demo:
-    """Tour the environment on the CPU: an MJX rollout and a CPU-twin stand on every terrain type."""
+    """The pipeline on a CPU in minutes: distil a student from the shipped teacher, compare everything shipped."""
 
-    level: int = 5
-    """Terrain level for the tour (0..9)."""
-    mjx_envs: int = 4
-    """Number of MJX envs stepped on the CPU."""
-    mjx_steps: int = 50
-    """Control steps of the MJX rollout (1 s)."""
-    stand_s: float = 2.0
-    """Seconds the robot stands in the CPU twin on each terrain type."""
+    checkpoints: str = "checkpoints"
+    """Directory of the shipped checkpoints (teacher/, student/, bc/)."""
+    out_dir: str = "runs/demo"
+    """Where the fresh student and the evaluation reports go."""
+    iterations: int = 3
+    """DAgger iterations of the fresh student."""
+    num_envs: int = 16
+    """Envs of the CPU DAgger run."""
+    levels: tuple[int, ...] = (0, 5, 9)
+    """Terrain levels of the comparison suite."""
 
 
 @dataclass(frozen=True)
@@ -49,15 +51,10 @@ class Bench:
 
 
 def demo(cfg: Demo) -> None:
-    """Run the environment tour and say which parts of the pipeline are still missing."""
-    from envs.demo import tour
+    """Run the demo (student/demo.py); without a shipped teacher it tours the environment instead."""
+    from student.demo import run
 
-    tour(level=cfg.level, mjx_envs=cfg.mjx_envs, mjx_steps=cfg.mjx_steps, stand_s=cfg.stand_s)
-    print(
-        "\nNot built yet: the teacher (issue 3), the DAgger student (issue 4) and the evaluation suite "
-        "(issue 5).\nOnce they exist, `python train.py` distils a student from the shipped teacher and "
-        "compares them on the CPU."
-    )
+    run(pathlib.Path(cfg.checkpoints), cfg.out_dir, cfg.iterations, cfg.num_envs, cfg.levels)
 
 
 def bench(cfg: Bench) -> None:
@@ -67,47 +64,6 @@ def bench(cfg: Bench) -> None:
         argv.append("--baseline")
     sys.argv = argv
     runpy.run_path(str(ROOT / "benchmarks" / "env_throughput.py"), run_name="__main__")
-
-
-def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
-    """(env config, {name: picklable policy factory}) for `train.py eval`; the kind (teacher, student, bc) is
-    read from each checkpoint, and every observation layout must match the evaluation env's."""
-    import functools
-    import json
-
-    import envs
-    from envs import evaluation, observations
-    from student import checkpoint as student_ckpt
-    from teacher import checkpoint as teacher_ckpt
-
-    if not paths:
-        raise SystemExit("eval: give at least one --policy (a checkpoint directory, or `zero` for standing still)")
-    env_cfg, factories = None, {}
-    for path in paths:
-        if path == "zero":
-            factories["zero"] = evaluation.zero_policy
-            continue
-        config = pathlib.Path(path) / "config.json"
-        try:
-            kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
-            if kind in student_ckpt.KINDS:
-                _, teacher_run, _, layout = student_ckpt.read_config(pathlib.Path(path))
-                run_env, policy_cls = teacher_run.env, student_ckpt.StudentEvalPolicy
-            else:
-                run, layout = teacher_ckpt.read_config(pathlib.Path(path))
-                run_env, policy_cls = run.env, teacher_ckpt.TeacherEvalPolicy
-        except (teacher_ckpt.CheckpointError, json.JSONDecodeError) as e:
-            raise SystemExit(f"eval: {e}") from None
-        env_cfg = env_cfg or run_env
-        expected = {k: list(v) for k, v in observations.layout(env_cfg).items()}
-        if layout != expected:
-            raise SystemExit(
-                f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "
-                f"has {expected['privileged']}; evaluate policies of one env config together"
-            )
-        name = pathlib.Path(path).name or path
-        factories[name if name not in factories else path] = functools.partial(policy_cls, path)
-    return env_cfg or envs.rough(), factories
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -132,6 +88,7 @@ def main(argv: list[str] | None = None) -> None:
     elif isinstance(cfg, EvalRun):
         from envs import evaluation
         from envs.terrain_file import TerrainFileError
+        from student.policies import policy_factories
 
         env_cfg, factories = policy_factories(cfg.policy)
         try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from envs.config import ConfigError
@@ -50,7 +51,7 @@ class DaggerConfig:
     """Beyond capacity keep a uniform sample of everything seen (reservoir sampling over rollout segments);
     False keeps the newest."""
     holdout_fraction: float = 0.05
-    """Share of each iteration's envs whose frames are held out (never trained on) for the held-out loss."""
+    """Share of each iteration's envs (rounded up, at least one) whose frames are held out, never trained on."""
     num_epochs: float = 4.0
     """SGD steps per iteration = num_epochs * (frames of one iteration) / minibatch_size, sampled from all of D."""
     minibatch_size: int = 8192
@@ -141,9 +142,15 @@ def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
     _check(d.learning_rate > 0, "dagger.learning_rate", f"must be > 0 (e.g. 5e-4), got {d.learning_rate}")
     _check(d.student_noise >= 0, "dagger.student_noise", f"must be >= 0, got {d.student_noise}")
     _check(d.latent_coef >= 0 and d.proximal_coef >= 0, "dagger.latent_coef", "latent/proximal coefs must be >= 0")
-    _check(0.0 <= d.holdout_fraction < 1.0, "dagger.holdout_fraction", f"must be in [0, 1), got {d.holdout_fraction}")
-    train_envs = d.num_envs - int(round(d.holdout_fraction * d.num_envs))
+    _check(0.0 < d.holdout_fraction < 1.0, "dagger.holdout_fraction", f"must be in (0, 1), got {d.holdout_fraction}")
+    hold_envs = int(math.ceil(d.holdout_fraction * d.num_envs))
+    train_envs = d.num_envs - hold_envs
     _check(train_envs >= 1, "dagger.holdout_fraction", "leaves no env to train on; lower it or add envs")
+    _check(
+        hold_envs >= 1,
+        "dagger.holdout_fraction",
+        "must hold out at least one env (e.g. 0.05): the held-out loss and the regret matrix are measured on it",
+    )
     _check(
         d.buffer_frames >= train_envs * d.rollout_length,
         "dagger.buffer_frames",

@@ -88,7 +88,7 @@ def make_dagger(env: envs.Go1Env, teacher: teacher_ckpt.Teacher, run: StudentRun
     apply = networks.make_apply(net)
     optimizer = optax.chain(optax.clip_by_global_norm(d.max_grad_norm), optax.adam(d.learning_rate))
     reset, step = jax.vmap(env.reset), jax.vmap(env.step)
-    n_hold = int(round(d.holdout_fraction * d.num_envs))
+    n_hold = int(math.ceil(d.holdout_fraction * d.num_envs))
     n_train = d.num_envs - n_hold
     frames_per_iteration = n_train * d.rollout_length
     sgd_steps = max(1, int(math.ceil(d.num_epochs * frames_per_iteration / d.minibatch_size)))

@@ -20,24 +20,49 @@ def run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_demo_runs_end_to_end() -> None:
-    out = run("demo", "--mjx-envs", "2", "--mjx-steps", "3", "--stand-s", "0.2")
+def test_demo_without_a_teacher_tours_the_env(tmp_path: pathlib.Path) -> None:
+    out = run("demo", "--checkpoints", str(tmp_path))
     assert out.returncode == 0, out.stderr[-2000:]
+    assert "No shipped teacher" in out.stdout
     for name in ("flat", "stairs_up", "obstacles"):
         assert name in out.stdout
     assert "weight" in out.stdout and "upright" in out.stdout
+
+
+@pytest.mark.slow
+def test_demo_distils_and_compares(tmp_path: pathlib.Path) -> None:
+    """The main job with a (random-weight) teacher on the smoke env: DAgger on the CPU, then the comparison."""
+    from teacher import checkpoint as teacher_ckpt
+    from teacher.config import NetworkConfig, TeacherRun
+    from tests.conftest import smoke_config
+
+    run_cfg = TeacherRun(
+        env=smoke_config(), network=NetworkConfig(encoder_hidden=(16,), policy_hidden=(16,), critic_hidden=(16,))
+    )
+    _, params = teacher_ckpt.template(run_cfg)
+    teacher_ckpt.save(tmp_path / "ckpts" / "teacher", run_cfg, params, {"env_steps": 0})
+    out = run(
+        "demo",
+        "--checkpoints",
+        str(tmp_path / "ckpts"),
+        "--out-dir",
+        str(tmp_path / "demo"),
+        "--iterations",
+        "1",
+        "--num-envs",
+        "4",
+        "--levels",
+        "0",
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "no shipped student" in out.stdout and "fresh student" in out.stdout
+    assert (tmp_path / "demo" / "eval" / "suite.json").is_file()
 
 
 def test_unknown_flag_is_an_error() -> None:
     out = run("demo", "--mjx-envz", "2")
     assert out.returncode != 0
     assert "mjx-envz" in out.stderr
-
-
-def test_unbuilt_subcommand_says_which_issue() -> None:
-    out = run("student")
-    assert out.returncode != 0
-    assert "issue 4" in out.stderr
 
 
 def test_eval_with_a_missing_checkpoint_is_one_line(tmp_path: pathlib.Path) -> None:

@@ -1,0 +1,45 @@
+"""Evaluation policies from checkpoint paths, whatever their kind (teacher, DAgger student, BC student)."""
+
+from __future__ import annotations
+
+import functools
+import json
+import pathlib
+
+import envs
+from envs import evaluation, observations
+from student import checkpoint as student_ckpt
+from teacher import checkpoint as teacher_ckpt
+
+
+def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
+    """(env config, {name: picklable policy factory}) for `train.py eval`; the kind (teacher, student, bc) is
+    read from each checkpoint, and every observation layout must match the evaluation env's."""
+    if not paths:
+        raise SystemExit("eval: give at least one --policy (a checkpoint directory, or `zero` for standing still)")
+    env_cfg, factories = None, {}
+    for path in paths:
+        if path == "zero":
+            factories["zero"] = evaluation.zero_policy
+            continue
+        config = pathlib.Path(path) / "config.json"
+        try:
+            kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
+            if kind in student_ckpt.KINDS:
+                _, teacher_run, _, layout = student_ckpt.read_config(pathlib.Path(path))
+                run_env, policy_cls = teacher_run.env, student_ckpt.StudentEvalPolicy
+            else:
+                run, layout = teacher_ckpt.read_config(pathlib.Path(path))
+                run_env, policy_cls = run.env, teacher_ckpt.TeacherEvalPolicy
+        except (teacher_ckpt.CheckpointError, json.JSONDecodeError) as e:
+            raise SystemExit(f"eval: {e}") from None
+        env_cfg = env_cfg or run_env
+        expected = {k: list(v) for k, v in observations.layout(env_cfg).items()}
+        if layout != expected:
+            raise SystemExit(
+                f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "
+                f"has {expected['privileged']}; evaluate policies of one env config together"
+            )
+        name = pathlib.Path(path).name or path
+        factories[name if name not in factories else path] = functools.partial(policy_cls, path)
+    return env_cfg or envs.rough(), factories
