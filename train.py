@@ -69,12 +69,28 @@ def bench(cfg: Bench) -> None:
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
+    from envs.config import ConfigError
     from envs.evaluation import EvalRun
     from student.config import StudentRun
+    from teacher.checkpoint import CheckpointError
     from teacher.config import TeacherRun
 
     subcommands = {"demo": Demo, "teacher": TeacherRun, "student": StudentRun, "eval": EvalRun, "bench": Bench}
     cfg = Demo() if not argv else tyro.extras.subcommand_cli_from_dict(subcommands, args=argv)
+    try:
+        dispatch(cfg)
+    except ConfigError as e:  # a value the user set: name it, no traceback from deep inside
+        raise SystemExit(f"config error: {e}") from None
+    except CheckpointError as e:
+        raise SystemExit(f"checkpoint error: {e}") from None
+
+
+def dispatch(cfg: object) -> None:
+    """Run the subcommand a parsed config belongs to."""
+    from envs.evaluation import EvalRun
+    from student.config import StudentRun
+    from teacher.config import TeacherRun
+
     if isinstance(cfg, Demo):
         demo(cfg)
     elif isinstance(cfg, TeacherRun):

@@ -3,6 +3,8 @@
 #   bench  MINUTES   env throughput (ours at 8192 envs per terrain type + Playground's rough Go1, same process),
 #                    then train the teacher for MINUTES wall-clock minutes
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
+#   student ITERS    DAgger for ITERS iterations from the teacher carried in .carry/teacher (at most STUDENT_SECONDS, default 300),
+#                    bringing back the best iterate (else the newest), summary.json and metrics.csv
 # Everything that should come back is copied to $OUT (at most 8 files): the newest checkpoint's files,
 # metrics.csv and one log.
 set -uo pipefail
@@ -14,8 +16,21 @@ log=$OUT/log.txt
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 git log -1 --format='commit %H' 2>/dev/null | tee -a "$log" || true
 run=/tmp/run
+if [ "$mode" = student ]; then
+  srun=/tmp/student
+  timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher .carry/teacher --run-dir $srun --dagger.iterations "$minutes" \
+    --save-buffer-mb 0 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
+  best=$srun/best
+  [ -d $best ] || best=$(ls -d $srun/iterate_* | tail -1)
+  mkdir -p "$OUT/student" && cp $best/* "$OUT/student/"
+  cp $srun/summary.json $srun/metrics.csv "$OUT/" 2>/dev/null
+  ls -la "$OUT" "$OUT/student" | tee -a "$log"
+  exit 0
+fi
 if [ "$mode" = bench ]; then
+  # TYPES (default: all) limits the single-type rows, e.g. TYPES="" times only the terrain mix.
   python3 benchmarks/env_throughput.py --num-envs 8192 --types-at 8192 --baseline --unroll 50 \
+    --types ${TYPES-flat rough slope rough_slope stairs_up stairs_down obstacles} \
     --out /tmp/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
   cp /tmp/env_throughput.json "$OUT/" 2>/dev/null
   flags=""

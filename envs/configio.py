@@ -42,3 +42,18 @@ def from_dict(cls: type[C], data: dict[str, Any], where: str = "") -> C:
         raise ConfigError(f"{where or cls.__name__}: unknown key(s) {unknown}; known: {sorted(names)}")
     kwargs = {k: _coerce(hints[k], v, f"{where}.{k}".lstrip(".")) for k, v in data.items()}
     return cls(**kwargs)
+
+
+def differences(a: Any, b: Any, ignore: tuple[str, ...] = ()) -> list[str]:
+    """Dotted names of the fields where two configs differ (top-level names in `ignore` are skipped)."""
+
+    def flat(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for k, v in d.items():
+            name = f"{prefix}{k}"
+            out.update(flat(v, f"{name}.") if isinstance(v, dict) and not name.endswith("scales") else {name: v})
+        return out
+
+    fa = {k: v for k, v in flat(to_dict(a)).items() if k.split(".")[0] not in ignore}
+    fb = {k: v for k, v in flat(to_dict(b)).items() if k.split(".")[0] not in ignore}
+    return sorted(k for k in fa.keys() | fb.keys() if fa.get(k) != fb.get(k))

@@ -92,12 +92,7 @@ def load_student(path: str | pathlib.Path) -> Student:
     path = pathlib.Path(path)
     run, teacher_run, kind, layout = read_config(path)
     net, tmpl = template(run, teacher_run)
-    try:
-        params = flax.serialization.from_bytes(tmpl, (path / "params.msgpack").read_bytes())
-    except Exception as e:  # truncated or foreign msgpack
-        raise CheckpointError(
-            f"checkpoint {path}: params.msgpack is corrupt or does not match its config.json ({type(e).__name__})"
-        ) from e
+    params = teacher_ckpt.restore_checked(tmpl, path)
     return Student(run, teacher_run, kind, layout, jax.tree.map(jnp.asarray, params), jax.jit(networks.make_apply(net)))
 
 

@@ -94,12 +94,14 @@ class StudentRun:
 
 
 def smoke(run: StudentRun) -> StudentRun:
-    """Shrink to CPU scale: 4 envs, 2 iterations of 16 steps, a short history."""
+    """Shrink to CPU scale: 4 envs, 2 iterations of 16 steps (more if --dagger.iterations is set), a short
+    history."""
+    iterations = 2 if run.dagger.iterations == DaggerConfig().iterations else run.dagger.iterations
     d = dataclasses.replace(
         run.dagger,
         num_envs=4,
         rollout_length=16,
-        iterations=2,
+        iterations=iterations,
         buffer_frames=4096,
         minibatch_size=32,
         eval_envs=4,

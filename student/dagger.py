@@ -313,13 +313,23 @@ def run(cfg: StudentRun) -> dict[str, Any]:
             **task_metrics,
         }
         row = _floats(jax.device_get(row))
-        if not all(math.isfinite(v) for k, v in row.items() if k.startswith("loss")):
-            raise FloatingPointError(
-                f"non-finite loss at iteration {i}; the last good iterate is {run_dir}/iterate_{i:03d}"
+        finite = all(math.isfinite(v) for k, v in row.items() if k.startswith("loss")) and bool(
+            jax.device_get(jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(fs.params)])))
+        )
+        if not finite:
+            raise SystemExit(
+                f"NaN or inf in the loss or parameters at iteration {i}; stopped without saving iterate {i + 1}. "
+                f"The last good iterate is {_iterate_dir(run_dir, i)} (rerun with --resume to continue from it)"
             )
         rows.append(row)
-        _save_iterate(run_dir, i + 1, cfg, teacher, fs.params, row)
-        _save_resume(run_dir, i, cfg, fs, rs, data, holdout, key, rows, regret_sets, env)
+        try:
+            _save_iterate(run_dir, i + 1, cfg, teacher, fs.params, row)
+            _save_resume(run_dir, i, cfg, fs, rs, data, holdout, key, rows, regret_sets, env)
+        except OSError as e:
+            raise SystemExit(
+                f"could not write iterate {i + 1} in {run_dir} ({e.strerror or e}); iterate {i} and its resume "
+                f"state are intact. Free space or fix permissions, then rerun with --resume"
+            ) from None
         _write_csv(run_dir / "metrics.csv", rows)
         bar.set_postfix(
             loss=f"{row['loss/train']:.4f}",
@@ -394,9 +404,17 @@ def _resume(cfg, run_dir, env, fs, rs, data, holdout):
     if not meta_path.is_file():
         raise SystemExit(f"--resume: no resume.json in {run_dir}; start without --resume")
     meta = json.loads(meta_path.read_text())
-    norm = lambda c: {**c, "resume": False}  # noqa: E731
-    if norm(meta["config"]) != norm(configio.to_dict(cfg)):
-        raise SystemExit(f"--resume: the config differs from the one saved in {run_dir}; resume with the same flags")
+    saved_cfg = configio.from_dict(StudentRun, meta["config"], "resume.json config")
+    differ = [
+        k
+        for k in configio.differences(saved_cfg, cfg, ignore=("resume", "run_dir", "save_buffer_mb"))
+        if k != "dagger.iterations"
+    ]  # a run may be extended
+    if differ:
+        raise SystemExit(
+            f"--resume: {', '.join(differ)} differ from the config saved in {run_dir}; resume with the "
+            "same values (only --dagger.iterations, the directory and save_buffer_mb may change)"
+        )
     n_iter = meta["iteration"]
     template = _resume_payload(fs, rs, data, holdout, jax.random.PRNGKey(0), env, meta["buffer_saved"])
     saved = flax.serialization.msgpack_restore((run_dir / meta["file"]).read_bytes())

@@ -26,11 +26,11 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
         try:
             kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
             if kind in student_ckpt.KINDS:
-                _, teacher_run, _, layout = student_ckpt.read_config(pathlib.Path(path))
-                run_env, policy_cls = teacher_run.env, student_ckpt.StudentEvalPolicy
+                loaded = student_ckpt.load_student(path)  # reads every file now: errors here, not in a worker
+                run_env, layout, policy_cls = loaded.teacher_run.env, loaded.layout, student_ckpt.StudentEvalPolicy
             else:
-                run, layout = teacher_ckpt.read_config(pathlib.Path(path))
-                run_env, policy_cls = run.env, teacher_ckpt.TeacherEvalPolicy
+                loaded = teacher_ckpt.load_teacher(path)
+                run_env, layout, policy_cls = loaded.run.env, loaded.layout, teacher_ckpt.TeacherEvalPolicy
         except (teacher_ckpt.CheckpointError, json.JSONDecodeError) as e:
             raise SystemExit(f"eval: {e}") from None
         env_cfg = env_cfg or run_env

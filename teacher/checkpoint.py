@@ -152,16 +152,28 @@ def template(run: TeacherRun) -> tuple[networks.ActorCritic, networks.TeacherPar
     return net, params
 
 
-def read_params(path: pathlib.Path, run: TeacherRun) -> networks.TeacherParams:
-    """Deserialize params.msgpack against the config's network shape."""
-    _, tmpl = template(run)
+def restore_checked(tmpl: Any, path: pathlib.Path, name: str = "params.msgpack") -> Any:
+    """Deserialize `name` against a template pytree; a corrupt file or any shape that differs from the
+    template's (flax does not check shapes) is a CheckpointError naming the array and both shapes."""
     try:
-        return flax.serialization.from_bytes(tmpl, (pathlib.Path(path) / "params.msgpack").read_bytes())
+        restored = flax.serialization.from_bytes(tmpl, (pathlib.Path(path) / name).read_bytes())
     except Exception as e:  # msgpack/flax raise many types for truncated or foreign files
         raise CheckpointError(
-            f"checkpoint {path}: params.msgpack is corrupt or does not match its config.json ({type(e).__name__}: "
-            f"{e}); re-export or retrain it"
+            f"checkpoint {path}: {name} is corrupt or does not match its config.json ({type(e).__name__}: {e}); "
+            f"re-export or retrain it"
         ) from e
+    for (where, want), got in zip(jax.tree_util.tree_flatten_with_path(tmpl)[0], jax.tree.leaves(restored)):
+        if jnp.shape(want) != jnp.shape(got):
+            raise CheckpointError(
+                f"checkpoint {path}: {name} does not match its config.json: {jax.tree_util.keystr(where)} has shape "
+                f"{jnp.shape(got)}, the config implies {jnp.shape(want)}"
+            )
+    return restored
+
+
+def read_params(path: pathlib.Path, run: TeacherRun) -> networks.TeacherParams:
+    """Deserialize params.msgpack against the config's network shape."""
+    return restore_checked(template(run)[1], path)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,6 @@ jittable.
 from __future__ import annotations
 
 import csv
-import dataclasses
 import json
 import math
 import pathlib
@@ -206,7 +205,9 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
             env_steps=ts.env_steps + run.batch_size,
             updates=ts.updates + 1,
         )
+        finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(weights)]))
         metrics = {
+            "finite": (finite & jnp.all(jnp.isfinite(sgd_metrics["loss/policy"]))).astype(jnp.float32),
             **summarize_rollout(env_metrics, traj.done, traj.reward),
             **jax.tree.map(jnp.mean, sgd_metrics),
             "optim/learning_rate": lr,
@@ -251,6 +252,11 @@ class MetricsLog:
         self.tb.flush()
 
 
+# Fields a resumed run may change: how long it runs, where it lives and how often it logs; nothing that
+# changes what an update computes.
+RESUMABLE_CHANGES = ("resume", "max_minutes", "total_steps", "run_dir", "log_every", "checkpoint_every")
+
+
 def resolve(run: TeacherRun) -> TeacherRun:
     """Apply the --smoke preset and validate."""
     return validate(smoke(run) if run.smoke else run)
@@ -280,10 +286,12 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         if ckpt is None:
             raise SystemExit(f"--resume: no checkpoint in {run_dir} (its LATEST file names the newest)")
         saved_run, _ = checkpoint.read_config(ckpt)
-        if configio.to_dict(dataclasses.replace(saved_run, resume=True, max_minutes=0.0, total_steps=0)) != (
-            configio.to_dict(dataclasses.replace(cfg, resume=True, max_minutes=0.0, total_steps=0))
-        ):
-            raise SystemExit(f"--resume: the config differs from the one saved in {ckpt}; resume with the same flags")
+        differ = configio.differences(saved_run, cfg, ignore=RESUMABLE_CHANGES)
+        if differ:
+            raise SystemExit(
+                f"--resume: {', '.join(differ)} differ from the config saved in {ckpt}; resume with the "
+                "same values (only the run length, time limit, directory and logging may change)"
+            )
         saved = checkpoint.read_resume(ckpt, _resume_template(ts, env_state, env))
         ts, key = saved["train_state"], saved["key"]
         env_state = jax.jit(env.restore_state)(saved["env_state"])
@@ -306,6 +314,12 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             jax.block_until_ready(metrics)
             first_update_s = time.perf_counter() - t_start
         done_updates = i + 1
+        if not float(metrics["finite"]):  # one scalar per update: cheap next to a rollout
+            bar.close()
+            raise SystemExit(
+                f"NaN or inf in the loss or parameters at update {done_updates}; stopped without saving it. "
+                f"The last good checkpoint is {ckpt_path} (rerun with --resume to continue from it)"
+            )
         is_last = done_updates == cfg.num_updates
         out_of_time = cfg.max_minutes > 0 and (time.perf_counter() - t_start) / 60 >= cfg.max_minutes
         if done_updates % cfg.log_every == 0 or is_last or out_of_time:
@@ -326,7 +340,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             }
             if not all(math.isfinite(v) for v in summary.values()):
                 bad = sorted(k for k, v in summary.items() if not math.isfinite(v))
-                raise FloatingPointError(
+                raise SystemExit(
                     f"non-finite training metrics at update {done_updates} ({', '.join(bad[:5])}); the last good "
                     f"checkpoint is {ckpt_path}"
                 )
@@ -338,7 +352,14 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             )
         bar.update(1)
         if done_updates % cfg.checkpoint_every == 0 or is_last or out_of_time:
-            ckpt_path = save_checkpoint(run_dir, cfg, ts, env_state, env, key, summary, first_update_s)
+            try:
+                ckpt_path = save_checkpoint(run_dir, cfg, ts, env_state, env, key, summary, first_update_s)
+            except OSError as e:
+                bar.close()
+                raise SystemExit(
+                    f"could not write a checkpoint in {run_dir} ({e.strerror or e}); the previous checkpoint "
+                    f"{ckpt_path} is intact. Free space or fix permissions, then rerun with --resume"
+                ) from None
         if out_of_time:
             print(f"\nstopped after {cfg.max_minutes} min at update {done_updates}; continue with --resume")
             break

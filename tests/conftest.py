@@ -4,8 +4,13 @@ once per session and shared by every test that needs them."""
 from __future__ import annotations
 
 import os
+import pathlib
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
+# JAX's persistent compilation cache, shared with the CLI subprocesses the tests start (they inherit the
+# environment): the same smoke teacher compiled in a fixture then costs ~8 s instead of ~40 s in a subprocess.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(pathlib.Path(__file__).parents[1] / ".pytest_cache" / "jax"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 
 import dataclasses  # noqa: E402
 

@@ -1,0 +1,137 @@
+"""End-to-end PPO env-steps/s (rollout + update): our teacher at its default config, and in the same process
+MuJoCo Playground's brax PPO on Go1JoystickRoughTerrain (impl="jax") at Playground's published config.
+
+Ours: `teacher.train.make_train` at TeacherRun() defaults (4096 envs x 24 steps, 5 epochs x 4 minibatches,
+height scan and per-env maps included), timed over `--updates` updates after two warm-up updates.
+Playground: `brax.training.agents.ppo.train` with locomotion_params' Go1 settings (8192 envs, batch 256 x 32
+minibatches x unroll 20, 4 updates per batch, networks 512-256-128), `run_evals=False`; brax reports
+`training/sps` per epoch excluding evaluation; the second epoch's value (after compilation) is used.
+brax 0.14.2 calls `jax.device_put_replicated`, removed in jax 0.10: restored from `jax._src.api` here, in the
+benchmark only.
+
+Usage: python benchmarks/teacher_throughput.py [--updates 20] [--baseline-steps 40000000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import json
+import pathlib
+import sys
+import time
+
+import jax
+
+sys.path.insert(0, str(pathlib.Path(__file__).parent))
+
+
+def ours(updates: int, num_envs: int) -> dict:
+    import dataclasses
+
+    import envs
+    from teacher.config import TeacherRun, validate
+    from teacher.train import make_train
+
+    run = TeacherRun()
+    if num_envs:
+        run = dataclasses.replace(run, ppo=dataclasses.replace(run.ppo, num_envs=num_envs))
+    run = validate(run)
+    env = envs.Go1Env(run.env)
+    init, update = make_train(env, run)
+    t0 = time.perf_counter()
+    ts, es = jax.jit(init)(jax.random.PRNGKey(0))
+    update = jax.jit(update, donate_argnums=(0, 1))
+    for i in range(2):  # compile + weak-type settle
+        ts, es, m = update(ts, es, jax.random.PRNGKey(i))
+    jax.block_until_ready(m)
+    compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    for i in range(updates):
+        ts, es, m = update(ts, es, jax.random.PRNGKey(100 + i))
+    jax.block_until_ready(m)
+    dt = time.perf_counter() - t0
+    return {
+        "system": "lbc-quadruped teacher PPO",
+        "num_envs": run.ppo.num_envs,
+        "env_steps_per_s": round(updates * run.batch_size / dt),
+        "compile_and_2_updates_s": round(compile_s, 1),
+    }
+
+
+def playground(num_timesteps: int, num_envs: int) -> dict:
+    """Playground's config at 8192 envs; smaller counts (CPU checks) shrink the batch to match."""
+    from jax._src import api as _jax_api
+
+    jax.device_put_replicated = _jax_api.device_put_replicated  # brax 0.14.2 on jax >= 0.10 (benchmark only)
+    from _playground import go1_joystick
+    from brax.training.agents.ppo import networks as ppo_networks
+    from brax.training.agents.ppo import train as ppo
+    from mujoco_playground._src.locomotion.go1 import randomize
+    from mujoco_playground._src.wrapper import wrap_for_brax_training
+
+    env = go1_joystick("rough_terrain")
+    sps: list[float] = []
+    t0 = time.perf_counter()
+    ppo.train(
+        environment=env,
+        num_timesteps=num_timesteps,
+        num_evals=3,
+        run_evals=False,
+        episode_length=1000,
+        normalize_observations=True,
+        unroll_length=20,
+        num_minibatches=32,
+        num_updates_per_batch=4,
+        discounting=0.97,
+        learning_rate=3e-4,
+        entropy_cost=1e-2,
+        num_envs=8192,
+        batch_size=256,
+        max_grad_norm=1.0,
+        num_resets_per_eval=10,
+        reward_scaling=1.0,
+        action_repeat=1,
+        wrap_env_fn=wrap_for_brax_training,
+        randomization_fn=randomize.domain_randomize,
+        network_factory=functools.partial(
+            ppo_networks.make_ppo_networks,
+            policy_hidden_layer_sizes=(512, 256, 128),
+            value_hidden_layer_sizes=(512, 256, 128),
+            policy_obs_key="state",
+            value_obs_key="privileged_state",
+        ),
+        progress_fn=lambda step, metrics: sps.append(float(metrics["training/sps"])),
+    )
+    return {
+        "system": "playground Go1JoystickRoughTerrain brax PPO (impl=jax)",
+        "num_envs": 8192,
+        "env_steps_per_s": round(sps[-1]),
+        "first_epoch_sps": round(sps[0]),
+        "total_s": round(time.perf_counter() - t0, 1),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--updates", type=int, default=20)
+    parser.add_argument("--num-envs", type=int, default=0, help="ours; 0 = the default config's")
+    parser.add_argument("--baseline-steps", type=int, default=40_000_000, help="0 skips the baseline")
+    parser.add_argument("--baseline-envs", type=int, default=8192)
+    args = parser.parse_args()
+    rows = [ours(args.updates, args.num_envs)]
+    print(json.dumps(rows[-1]), flush=True)
+    if args.baseline_steps:
+        rows.append(playground(args.baseline_steps, args.baseline_envs))
+        print(json.dumps(rows[-1]), flush=True)
+        rows.append({"ratio_ours_over_playground": round(rows[0]["env_steps_per_s"] / rows[1]["env_steps_per_s"], 2)})
+    device = jax.devices()[0].device_kind
+    print(f"\ndevice: {device}\n| system | envs | env-steps/s |\n|---|---|---|")
+    for r in rows[:2]:
+        print(f"| {r['system']} | {r['num_envs']} | {r['env_steps_per_s']:,} |")
+    if len(rows) > 2:
+        print(f"ratio: {rows[2]['ratio_ours_over_playground']}")
+
+
+if __name__ == "__main__":
+    main()

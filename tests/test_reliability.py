@@ -1,0 +1,308 @@
+"""Reliability (issue 6): bad input gets a clear error, an interrupted run loses nothing, failures are caught.
+
+Each case runs the real CLI or API and checks the message and the files on disk.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import envs
+from student import checkpoint as student_ckpt
+from teacher import checkpoint as teacher_ckpt
+from teacher.config import TeacherRun
+
+ROOT = pathlib.Path(__file__).parents[1]
+ENV = {**os.environ, "JAX_PLATFORMS": "cpu"}
+
+
+def cli(*args: str, timeout: int = 900) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True, timeout=timeout, env=ENV
+    )
+
+
+def tree_hash(path: pathlib.Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(path)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(path.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def teacher_run_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    """A finished 2-update smoke teacher run (checkpoints 1 and 2)."""
+    d = tmp_path_factory.mktemp("teacher_run")
+    out = cli("teacher", "--smoke", "--run-dir", str(d))
+    assert out.returncode == 0, out.stderr[-3000:]
+    return d
+
+
+# 1, 2: missing and corrupt checkpoints -------------------------------------------------------------------
+
+
+def test_missing_checkpoint_is_one_line_naming_the_path_and_contents(tmp_path: pathlib.Path) -> None:
+    for args in (("eval", "--policy", str(tmp_path / "nope")), ("student", "--teacher", str(tmp_path / "nope"))):
+        out = cli(*args)
+        assert out.returncode != 0 and "Traceback" not in out.stderr
+        assert str(tmp_path / "nope") in out.stderr and "config.json" in out.stderr
+
+
+@pytest.mark.slow
+def test_corrupt_checkpoints_are_clear_errors_and_touch_nothing(
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    import shutil
+
+    cases = {
+        "truncated params": lambda p: (p / "params.msgpack").write_bytes((p / "params.msgpack").read_bytes()[:100]),
+        "missing json": lambda p: (p / "config.json").unlink(),
+        "other version": lambda p: (p / "config.json").write_text(
+            json.dumps({**json.loads((p / "config.json").read_text()), "format_version": 0})
+        ),
+        "garbage json": lambda p: (p / "obs_layout.json").write_text("{not json"),
+    }
+    expected = {
+        "truncated params": "corrupt",
+        "missing json": "missing config.json",
+        "other version": "format version 0",
+        "garbage json": "unreadable",
+    }
+    for name, damage in cases.items():
+        ckpt = tmp_path / name.replace(" ", "_")
+        shutil.copytree(teacher_run_dir / "checkpoint_000002", ckpt)
+        damage(ckpt)
+        before = tree_hash(tmp_path)
+        with pytest.raises(teacher_ckpt.CheckpointError, match=expected[name]):
+            teacher_ckpt.load_teacher(ckpt)
+        out = cli("eval", "--policy", str(ckpt), "--levels", "0", "--seeds", "1")
+        assert out.returncode != 0 and "Traceback" not in out.stderr and expected[name] in out.stderr, name
+        assert tree_hash(tmp_path) == before, f"{name}: loading changed files on disk"
+
+
+# 3: layout and action-size mismatches -----------------------------------------------------------------------
+
+
+def test_teacher_layout_differing_from_the_env_names_both() -> None:
+    from student.dagger import check_teacher_matches_env
+
+    run = TeacherRun(env=envs.smoke())
+    _, params = teacher_ckpt.template(run)
+    other = dataclasses.replace(envs.smoke(), height_scan_x=(-0.5, 0.5, 11))
+    teacher = teacher_ckpt.Teacher(
+        run=run,
+        layout={k: list(v) for k, v in envs.observations.layout(run.env).items()},
+        params=params,
+        policy=None,
+        latent=None,
+        policy_params=None,
+    )
+    with pytest.raises(SystemExit) as err:
+        check_teacher_matches_env(teacher, other, "T")
+    message = str(err.value)
+    assert "('height_scan', 187)" in message and "('height_scan', 121)" in message
+
+
+def test_action_size_mismatch_is_caught_at_load(tmp_path: pathlib.Path) -> None:
+    """A student checkpoint whose network does not produce the env's 12 actions does not load silently."""
+    run = TeacherRun(env=envs.smoke())
+    _, params = teacher_ckpt.template(run)
+    path = teacher_ckpt.save(tmp_path / "t", run, params, {})
+    head = params.network["params"]["policy"]
+    last = sorted(head)[-1]
+    bad = {
+        **params.network["params"],
+        "policy": {**head, last: {"kernel": head[last]["kernel"][:, :6], "bias": head[last]["bias"][:6]}},
+    }
+    import flax.serialization
+
+    (path / "params.msgpack").write_bytes(flax.serialization.to_bytes(params.replace(network={"params": bad})))
+    with pytest.raises(teacher_ckpt.CheckpointError, match="does not match its config"):
+        teacher_ckpt.load_teacher(path)
+
+
+# 4, 5: invalid values and unknown keys fail before compilation -------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (("teacher", "--ppo.num-envs", "0"), "ppo.num_envs"),
+        (("teacher", "--ppo.num-envs", "10", "--ppo.num-minibatches", "7"), "ppo.num_minibatches"),
+        (("student", "--teacher", "T", "--dagger.beta-p", "1.5"), "dagger.beta_p"),
+        (("teacher", "--env.ctrl-dt", "0.013"), "ctrl_dt"),
+    ],
+)
+def test_invalid_values_name_the_field_before_compiling(args: tuple, field: str, tmp_path: pathlib.Path) -> None:
+    if args[0] == "student":  # a real teacher path so the error is about beta, not the path
+        run = TeacherRun(env=envs.smoke())
+        _, params = teacher_ckpt.template(run)
+        teacher_ckpt.save(tmp_path / "T", run, params, {})
+        args = tuple(str(tmp_path / "T") if a == "T" else a for a in args)
+    t0 = time.perf_counter()
+    out = cli(*args, "--run-dir", str(tmp_path / "run"))
+    assert out.returncode != 0 and field in out.stderr and "Traceback" not in out.stderr, out.stderr[-1500:]
+    assert time.perf_counter() - t0 < 60, "the error came after compiling"
+
+
+def test_unknown_flags_and_keys_are_errors() -> None:
+    out = cli("teacher", "--ppo.num-env", "8")
+    assert out.returncode != 0 and "num-env" in out.stderr
+    from envs.configio import from_dict
+
+    with pytest.raises(envs.ConfigError, match="unknown key"):
+        from_dict(TeacherRun, {"seed": 1, "sede": 2})
+
+
+# 7: a failing write leaves the previous checkpoint valid -------------------------------------------------
+
+
+@pytest.mark.slow
+def test_disk_full_during_a_save_keeps_the_previous_checkpoint(tmp_path: pathlib.Path, monkeypatch) -> None:
+    from teacher import train as teacher_train
+
+    calls = {"n": 0}
+    real = teacher_ckpt._fsync_write
+
+    def full_disk(path: pathlib.Path, data: bytes) -> None:
+        if "checkpoint_000002" in str(path):
+            raise OSError(28, "No space left on device")
+        calls["n"] += 1
+        real(path, data)
+
+    monkeypatch.setattr(teacher_ckpt, "_fsync_write", full_disk)
+    with pytest.raises(SystemExit, match="No space left on device.*checkpoint_000001 is intact"):
+        teacher_train.run(TeacherRun(smoke=True, run_dir=str(tmp_path)))
+    assert teacher_ckpt.latest(tmp_path).name == "checkpoint_000001"
+    assert not (tmp_path / "checkpoint_000002").exists()
+    teacher_ckpt.load_teacher(tmp_path / "checkpoint_000001")
+
+
+# 8: NaN during training ------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_nan_stops_training_and_names_the_last_good_checkpoint(tmp_path: pathlib.Path, monkeypatch) -> None:
+    from teacher import train as teacher_train
+
+    real_step = envs.Go1Env.step
+
+    def poisoned(self: envs.Go1Env, state: envs.State, action: jax.Array) -> envs.State:
+        out = real_step(self, state, action)  # rewards turn NaN once an episode is 10 steps old (update 2)
+        return out.replace(reward=jnp.where(state.info["step"] >= 10, jnp.nan, out.reward))
+
+    monkeypatch.setattr(envs.Go1Env, "step", poisoned)
+    with pytest.raises(SystemExit, match="NaN or inf .* update 2.*checkpoint_000001"):
+        teacher_train.run(TeacherRun(smoke=True, run_dir=str(tmp_path)))
+    assert teacher_ckpt.latest(tmp_path).name == "checkpoint_000001"
+    loaded = teacher_ckpt.load_teacher(tmp_path / "checkpoint_000001")
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(loaded.params))
+
+
+# 9: SIGKILL during a checkpoint write ---------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_sigkill_during_a_save_keeps_the_previous_checkpoint_and_resume_continues(
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    import shutil
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(teacher_run_dir, run_dir)
+    script = textwrap.dedent(f"""
+        import pathlib, time
+        from teacher import checkpoint, train
+        from teacher.config import TeacherRun
+        real = checkpoint._fsync_write
+        def slow(path, data):
+            real(path, data)
+            if "checkpoint_000003" in str(path):
+                print("WRITING", flush=True)
+                time.sleep(60)
+        checkpoint._fsync_write = slow
+        train.run(TeacherRun(smoke=True, run_dir={str(run_dir)!r}, resume=True, total_steps=96))
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, env=ENV, cwd=ROOT)
+    for line in proc.stdout:
+        if "WRITING" in line:
+            break
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert teacher_ckpt.latest(run_dir).name == "checkpoint_000002"
+    assert not (run_dir / "checkpoint_000003").exists()
+    teacher_ckpt.load_teacher(run_dir / "checkpoint_000002")
+    out = cli("teacher", "--smoke", "--run-dir", str(run_dir), "--resume", "--total-steps", "96")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "resumed from" in out.stdout and teacher_ckpt.latest(run_dir).name == "checkpoint_000003"
+
+
+# 10: resume determinism ------------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_teacher_resume_gives_the_uninterrupted_parameters(
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    import shutil
+
+    from teacher import train as teacher_train
+
+    straight = tmp_path / "straight"
+    teacher_train.run(TeacherRun(smoke=True, run_dir=str(straight), total_steps=96))
+    resumed = tmp_path / "resumed"
+    shutil.copytree(teacher_run_dir, resumed)  # stopped after update 2
+    teacher_train.run(TeacherRun(smoke=True, run_dir=str(resumed), total_steps=96, resume=True))
+    a = teacher_ckpt.read_params(
+        straight / "checkpoint_000003", teacher_ckpt.read_config(straight / "checkpoint_000003")[0]
+    )
+    b = teacher_ckpt.read_params(
+        resumed / "checkpoint_000003", teacher_ckpt.read_config(resumed / "checkpoint_000003")[0]
+    )
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_student_resume_gives_the_uninterrupted_parameters(
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    from student import dagger
+    from student.config import StudentRun
+
+    teacher = str(teacher_run_dir / "checkpoint_000002")
+    base = StudentRun(teacher=teacher, smoke=True)
+    dagger.run(
+        dataclasses.replace(
+            base, run_dir=str(tmp_path / "straight"), dagger=dataclasses.replace(base.dagger, iterations=3)
+        )
+    )
+    dagger.run(
+        dataclasses.replace(
+            base, run_dir=str(tmp_path / "resumed"), dagger=dataclasses.replace(base.dagger, iterations=2)
+        )
+    )
+    dagger.run(
+        dataclasses.replace(
+            base, run_dir=str(tmp_path / "resumed"), resume=True, dagger=dataclasses.replace(base.dagger, iterations=3)
+        )
+    )
+    a = student_ckpt.load_student(tmp_path / "straight" / "final").params
+    b = student_ckpt.load_student(tmp_path / "resumed" / "final").params
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
