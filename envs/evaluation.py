@@ -143,7 +143,7 @@ class _Runner:
     """Episodes in lockstep in one process: one batched twin, one batched policy call per control step."""
 
     def __init__(self, cfg: EnvConfig, policy: Policy, nominal: bool) -> None:
-        self.cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, level=0.0)) if nominal else cfg
+        self.cfg = nominal_config(cfg) if nominal else cfg
         self.policy = policy
         self.nominal = nominal
 
@@ -153,23 +153,16 @@ class _Runner:
         cfg, n = self.cfg, len(episodes)
         twin = MujocoTwin(cfg, n)
         heights = np.stack([_episode_map(cfg, ep) for ep in episodes])
-        qpos = np.tile(twin.home_qpos, (n, 1))
-        qpos[:, 0:2] = [ep.start for ep in episodes]
-        qpos[:, 2] += terrain_lib.height_at(
-            np, heights, qpos[:, 0], qpos[:, 1], cfg.terrain.half_extent, cfg.terrain.cell
-        )
-        cmd = np.array([COMMANDS[ep.command] for ep in episodes], np.float32)
         hold = np.array([HEADING_HOLD[ep.command] for ep in episodes])
-        direction = cmd[:, :2] / np.maximum(np.linalg.norm(cmd[:, :2], axis=1, keepdims=True), 1e-9)
+        tally = Tally(cfg, episodes, twin.mass)
         obs = twin.reset(
             heights,
             [_episode_dr(cfg, ep, self.nominal) for ep in episodes],
-            qpos,
-            cmd,
+            start_qpos(cfg, episodes, heights, twin.home_qpos),
+            tally.cmd,
             seeds=[ep.seed for ep in episodes],
         )
-        alive, fell, first = np.ones(n, bool), np.zeros(n, bool), np.ones(n, bool)
-        acc = {k: np.zeros(n) for k in ("progress", "lin_err2", "yaw_err2", "torque", "work", "steps")}
+        first = np.ones(n, bool)
         pushes = _Pushes(cfg, [30_000 + ep.seed for ep in episodes], enabled=not self.nominal)
         for t in range(cfg.episode_steps):
             actions = np.asarray(self.policy(obs, first), np.float32)
@@ -179,42 +172,85 @@ class _Runner:
                 yaw_rate = twin.command[:, 2].copy()
                 twin.steer_heading(np.zeros(n))
                 twin.command[~hold, 2] = yaw_rate[~hold]
-            obs, info = twin.step(actions, alive)
-            base = base_quantities(np, twin.qpos, twin.qvel)
-            a = alive.astype(np.float64)
-            acc["progress"] += a * np.sum(base["lin_vel"][:, :2] * direction, axis=1) * cfg.ctrl_dt
-            acc["lin_err2"] += a * np.sum(np.square(base["lin_vel"][:, :2] - cmd[:, :2]), axis=1)
-            acc["yaw_err2"] += a * np.square(base["ang_vel"][:, 2] - twin.command[:, 2])
-            acc["torque"] += a * np.mean(np.abs(info.torques), axis=1)
-            acc["work"] += a * np.sum(np.abs(info.torques * twin.qvel[:, 6:]), axis=1) * cfg.ctrl_dt
-            acc["steps"] += a
-            fell |= alive & info.fell
-            alive &= ~(info.fell | info.edge)
-            if not alive.any():
+            obs, info = twin.step(actions, tally.alive)
+            tally.add(twin.qpos, twin.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
+            if not tally.alive.any():
                 break
-        return [
-            self._result(ep, twin.mass, fell[i], {k: v[i] for k, v in acc.items()}) for i, ep in enumerate(episodes)
-        ]
+        return tally.results()
 
-    def _result(self, ep: Episode, mass: float, fell: bool, acc: dict[str, float]) -> EpisodeResult:
+
+def nominal_config(cfg: EnvConfig) -> EnvConfig:
+    """No observation noise and no pushes (the nominal parameters come from `_episode_dr`)."""
+    return dataclasses.replace(
+        cfg,
+        noise=dataclasses.replace(cfg.noise, level=0.0),
+        randomization=dataclasses.replace(cfg.randomization, push_force=0.0),
+    )
+
+
+def start_qpos(cfg: EnvConfig, episodes: Sequence[Episode], heights: np.ndarray, home: np.ndarray) -> np.ndarray:
+    """Every episode's initial qpos [E, nq]: the home pose facing +x at its start, on the ground there."""
+    qpos = np.tile(home, (len(episodes), 1))
+    qpos[:, 0:2] = [ep.start for ep in episodes]
+    qpos[:, 2] += terrain_lib.height_at(np, heights, qpos[:, 0], qpos[:, 1], cfg.terrain.half_extent, cfg.terrain.cell)
+    return qpos
+
+
+class Tally:
+    """Per-episode sums over the control steps each episode is alive; the same for C MuJoCo and MJX rollouts."""
+
+    def __init__(self, cfg: EnvConfig, episodes: Sequence[Episode], mass: float) -> None:
+        n = len(episodes)
+        self.cfg, self.episodes, self.mass = cfg, list(episodes), mass
+        self.cmd = np.array([COMMANDS[ep.command] for ep in episodes], np.float32)
+        self.direction = self.cmd[:, :2] / np.maximum(np.linalg.norm(self.cmd[:, :2], axis=1, keepdims=True), 1e-9)
+        self.alive, self.fell = np.ones(n, bool), np.zeros(n, bool)
+        self.acc = {k: np.zeros(n) for k in ("progress", "lin_err2", "yaw_err2", "torque", "work", "steps")}
+
+    def add(
+        self,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        torques: np.ndarray,
+        yaw_rate_cmd: np.ndarray,
+        fell: np.ndarray,
+        ended: np.ndarray,
+    ) -> None:
+        """One control step's state [E, ...]; episodes that fell or `ended` stop counting after this step."""
+        base = base_quantities(np, qpos, qvel)
+        a, acc, dt = self.alive.astype(np.float64), self.acc, self.cfg.ctrl_dt
+        acc["progress"] += a * np.sum(base["lin_vel"][:, :2] * self.direction, axis=1) * dt
+        acc["lin_err2"] += a * np.sum(np.square(base["lin_vel"][:, :2] - self.cmd[:, :2]), axis=1)
+        acc["yaw_err2"] += a * np.square(base["ang_vel"][:, 2] - yaw_rate_cmd)
+        acc["torque"] += a * np.mean(np.abs(torques), axis=1)
+        acc["work"] += a * np.sum(np.abs(torques * qvel[:, 6:]), axis=1) * dt
+        acc["steps"] += a
+        self.fell |= self.alive & fell
+        self.alive &= ~(fell | ended)
+
+    def results(self) -> list[EpisodeResult]:
+        return [self._result(i, ep) for i, ep in enumerate(self.episodes)]
+
+    def _result(self, i: int, ep: Episode) -> EpisodeResult:
+        acc = {k: float(v[i]) for k, v in self.acc.items()}
         steps = max(acc["steps"], 1.0)
-        duration = float(acc["steps"] * self.cfg.ctrl_dt)
+        duration = acc["steps"] * self.cfg.ctrl_dt
         commanded = float(np.linalg.norm(COMMANDS[ep.command][:2])) * duration
-        progress = float(acc["progress"])
+        progress, fell = acc["progress"], bool(self.fell[i])
         return EpisodeResult(
             terrain=ep.name,
             level=ep.level,
             seed=ep.seed,
             command=ep.command,
-            fell=bool(fell),
+            fell=fell,
             progress=progress,
             commanded=commanded,
             success=bool(not fell and progress >= SUCCESS_FRACTION * commanded),
             duration_s=duration,
             lin_vel_error=float(np.sqrt(acc["lin_err2"] / steps)),
             yaw_rate_error=float(np.sqrt(acc["yaw_err2"] / steps)),
-            mean_abs_torque=float(acc["torque"] / steps),
-            cost_of_transport=float(acc["work"] / (mass * GRAVITY * progress)) if progress > 0.05 else float("nan"),
+            mean_abs_torque=acc["torque"] / steps,
+            cost_of_transport=acc["work"] / (self.mass * GRAVITY * progress) if progress > 0.05 else float("nan"),
         )
 
 
@@ -332,9 +368,14 @@ def _terrain_order(name: str) -> int:
     return TERRAIN_NAMES.index(name) if name in TERRAIN_NAMES else len(TERRAIN_NAMES)
 
 
-def write_report(rows: list[dict[str, Any]], results: dict[str, list[EpisodeResult]], out_dir: str) -> dict[str, str]:
-    """suite.json (rows + every episode), suite.csv (rows) and success.png; returns their paths."""
-    import csv
+def write_report(
+    rows: list[dict[str, Any]],
+    results: dict[str, list[EpisodeResult]],
+    out_dir: str,
+    gap: list[dict[str, Any]] | None = None,
+) -> dict[str, str]:
+    """suite.json (rows + every episode [+ the sim-to-sim gap]), suite.csv (rows), success.png and, with a
+    gap, sim2sim.csv; returns their paths."""
     import json
     import pathlib
 
@@ -342,14 +383,25 @@ def write_report(rows: list[dict[str, Any]], results: dict[str, list[EpisodeResu
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": str(out / "suite.json"), "csv": str(out / "suite.csv"), "png": str(out / "success.png")}
     episodes = {p: [dataclasses.asdict(r) for r in rs] for p, rs in results.items()}
+    report: dict[str, Any] = {"rows": rows, "episodes": episodes}
+    if gap:
+        report["sim2sim"] = gap
+        paths["sim2sim"] = str(out / "sim2sim.csv")
+        _write_csv(paths["sim2sim"], gap)
     with open(paths["json"], "w") as f:
-        json.dump({"rows": rows, "episodes": episodes}, f, indent=1, default=float)
-    with open(paths["csv"], "w", newline="") as f:
+        json.dump(report, f, indent=1, default=float)
+    _write_csv(paths["csv"], rows)
+    plot_success(rows, paths["png"])
+    return paths
+
+
+def _write_csv(path: str, rows: list[dict[str, Any]]) -> None:
+    import csv
+
+    with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    plot_success(rows, paths["png"])
-    return paths
 
 
 def plot_success(rows: list[dict[str, Any]], path: str) -> None:
@@ -455,6 +507,8 @@ class EvalRun:
     """Where suite.json, suite.csv and success.png go."""
     workers: int = 0
     """Processes (0 = one per core)."""
+    also_mjx: bool = False
+    """Also roll the same episodes out in MJX on CPU (the training simulator) and report the sim-to-sim gap."""
 
 
 def episodes_for(run: EvalRun, cfg: EnvConfig) -> tuple[EnvConfig, list[Episode]]:
@@ -503,7 +557,17 @@ def evaluate(
     }
     rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
     print_table(rows)
-    paths = write_report(rows, results, run.out_dir)
+    gap: list[dict[str, Any]] = []
+    if run.also_mjx:
+        from envs import sim2sim
+
+        mjx_suite = sim2sim.MjxSuite(cfg, episodes, run.nominal)
+        mjx_results = {name: mjx_suite.run(factory()) for name, factory in factories.items()}
+        gap = sim2sim.gap_rows(rows, [row for name, rs in mjx_results.items() for row in aggregate(name, rs)])
+        sim2sim.print_gap(gap)
+        results.update({f"{name} [mjx]": rs for name, rs in mjx_results.items()})
+        rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
+    paths = write_report(rows, results, run.out_dir, gap)
     if run.video:
         name, factory = next(iter(factories.items()))
         paths["video"] = render_video(cfg, factory, episodes[0], run.video, nominal=run.nominal) or ""

@@ -119,8 +119,30 @@ class Go1Env:
     def reset_to(self, key: jax.Array, terrain_type: jax.Array, level: jax.Array) -> State:
         """A fresh env on a given terrain type and level (for evaluation suites)."""
         k_ep, k_next = jax.random.split(key)
-        qpos, qvel, info, obs = self._new_episode(k_ep, terrain_type, level)
-        info["key"] = k_next
+        return self._first_state(k_next, *self._new_episode(k_ep, terrain_type, level))
+
+    def reset_explicit(
+        self,
+        key: jax.Array,
+        heights: jax.Array,
+        dr: randomize.DRParams,
+        command: commands_lib.Command,
+        qpos: jax.Array,
+        terrain_type: jax.Array,
+        level: jax.Array,
+    ) -> State:
+        """An episode given in full instead of sampled (the CPU evaluation's episodes, rolled out in MJX): its
+        height map [cells, cells] [m], parameters, command and initial qpos. `key` drives noise and pushes;
+        `terrain_type`/`level` only shape the episode that auto-reset starts after this one ends."""
+        k_ep, k_next = jax.random.split(key)
+        k_map, _, _, _, k_push, k_noise = jax.random.split(k_ep, 6)
+        episode = self._episode(heights, dr, command, qpos, terrain_type, level, k_map, k_push, k_noise)
+        return self._first_state(k_next, *episode)
+
+    def _first_state(
+        self, key: jax.Array, qpos: jax.Array, qvel: jax.Array, info: dict[str, Any], obs: dict[str, jax.Array]
+    ) -> State:
+        info["key"] = key
         data = self._data0.replace(qpos=qpos, qvel=qvel, ctrl=jnp.asarray(self.default_pose))
         zero = jnp.float32(0.0)
         metrics = {name: zero for name in self._metric_names()}
@@ -145,8 +167,24 @@ class Go1Env:
             jnp, heights, jnp.zeros(()), jnp.zeros(()), cfg.terrain.half_extent, cfg.terrain.cell
         )
         qpos = jnp.concatenate([jnp.stack([0.0, 0.0, z0]), quat, jnp.asarray(self.default_pose)])
-        qvel = jnp.zeros(self.mj_model.nv)
         cmd = commands_lib.steer(cfg.commands, commands_lib.sample(cfg.commands, k_cmd), yaw)
+        return self._episode(heights, dr, cmd, qpos, terrain_type, level, k_map, k_push, k_noise)
+
+    def _episode(
+        self,
+        heights: jax.Array,
+        dr: randomize.DRParams,
+        cmd: commands_lib.Command,
+        qpos: jax.Array,
+        terrain_type: jax.Array,
+        level: jax.Array,
+        k_map: jax.Array,
+        k_push: jax.Array,
+        k_noise: jax.Array,
+    ) -> tuple[jax.Array, jax.Array, dict[str, Any], dict[str, jax.Array]]:
+        """qpos, qvel, info and first observation of an episode whose map, parameters and command are given."""
+        cfg = self.cfg
+        qvel = jnp.zeros(self.mj_model.nv)
         zeros4, zeros12 = jnp.zeros(4), jnp.zeros(robot.NUM_JOINTS)
         info: dict[str, Any] = {
             "step": jnp.int32(0),

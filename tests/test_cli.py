@@ -99,6 +99,8 @@ def test_eval_zero_policy_writes_reports(tmp_path: pathlib.Path) -> None:
         "--workers",
         "1",
         "--nominal",
+        "--also-mjx",
     )
     assert out.returncode == 0, out.stderr[-2000:]
-    assert {p.name for p in tmp_path.iterdir()} >= {"suite.json", "suite.csv", "success.png"}
+    assert {p.name for p in tmp_path.iterdir()} >= {"suite.json", "suite.csv", "success.png", "sim2sim.csv"}
+    assert "Sim-to-sim gap" in out.stdout

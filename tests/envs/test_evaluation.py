@@ -49,24 +49,66 @@ def test_scripted_policies_give_the_expected_falls() -> None:
 
 
 def test_episode_metrics_follow_their_definitions() -> None:
-    runner = ev._Runner(cfg(), ev.zero_policy(), nominal=True)
+    c = cfg()
     ep = ev.Episode(terrain=0, level=0, seed=0, command="forward")  # 0.6 m/s
+
+    def result(progress: float = 0.97, fell: bool = False) -> ev.EpisodeResult:
+        tally = ev.Tally(c, [ep], mass=10.0)
+        tally.acc = {
+            "progress": np.array([progress]),
+            "lin_err2": np.array([100 * 0.01]),
+            "yaw_err2": np.array([100 * 0.04]),
+            "torque": np.array([100 * 2.0]),
+            "work": np.array([12.0]),
+            "steps": np.array([100.0]),
+        }
+        tally.fell[:] = fell
+        return tally.results()[0]
+
     # 100 steps = 2 s: commanded 1.2 m; success needs 0.8 * 1.2 = 0.96 m
-    acc = {
-        "progress": 0.97,
-        "lin_err2": 100 * 0.01,
-        "yaw_err2": 100 * 0.04,
-        "torque": 100 * 2.0,
-        "work": 12.0,
-        "steps": 100,
-    }
-    r = runner._result(ep, mass=10.0, fell=False, acc=acc)
+    r = result()
     assert r.commanded == pytest.approx(1.2) and r.success
     assert r.lin_vel_error == pytest.approx(0.1) and r.yaw_rate_error == pytest.approx(0.2)
     assert r.mean_abs_torque == pytest.approx(2.0)
     assert r.cost_of_transport == pytest.approx(12.0 / (10.0 * 9.81 * 0.97))
-    assert not runner._result(ep, 10.0, False, {**acc, "progress": 0.95}).success
-    assert not runner._result(ep, 10.0, True, acc).success
+    assert not result(progress=0.95).success
+    assert not result(fell=True).success
+
+
+def test_tally_sums_only_while_alive() -> None:
+    c = cfg()
+    eps = [ev.Episode(terrain=0, level=0, seed=s, command="forward") for s in range(2)]
+    tally = ev.Tally(c, eps, mass=10.0)
+    qpos = np.zeros((2, 19))
+    qpos[:, 3] = 1.0  # upright, facing +x
+    qvel = np.zeros((2, 18))
+    qvel[:, 0] = 0.5  # 0.5 m/s forward
+    torques = np.ones((2, 12))
+    for t in range(3):
+        fell = np.array([t == 0, False])  # episode 0 falls on the first step (which still counts)
+        tally.add(qpos, qvel, torques, np.zeros(2), fell, np.zeros(2, bool))
+    assert list(tally.acc["steps"]) == [1.0, 3.0]
+    np.testing.assert_allclose(tally.acc["progress"], [0.5 * c.ctrl_dt, 1.5 * c.ctrl_dt])
+    assert [r.fell for r in tally.results()] == [True, False]
+
+
+@pytest.mark.slow
+def test_mjx_rollout_of_the_suite_agrees_with_c_mujoco_on_scripted_policies() -> None:
+    from envs import sim2sim
+
+    eps = ev.suite(levels=(0,), seeds=1, terrains=("flat", "stairs_up"))
+    mjx = sim2sim.MjxSuite(cfg(), eps, nominal=True)
+    stand, fall = mjx.run(ev.zero_policy()), mjx.run(collapse())
+    assert [r.fell for r in stand] == [False, False] and [r.fell for r in fall] == [True, True]
+    assert all(r.duration_s == pytest.approx(1.5) and abs(r.progress) < 0.1 for r in stand)
+    c_stand = ev.run_episodes(cfg(), ev.zero_policy, eps, nominal=True, workers=1)
+    for a, b in zip(stand, c_stand):  # the same episode standing still: the same torques within a few %
+        assert a.mean_abs_torque == pytest.approx(b.mean_abs_torque, rel=0.05)
+    gap = sim2sim.gap_rows(ev.aggregate("zero", c_stand), ev.aggregate("zero", stand))
+    assert [(g["terrain"], g["success_gap"], g["falls_c"], g["falls_mjx"]) for g in gap] == [
+        ("flat", 0.0, 0, 0),
+        ("stairs_up", 0.0, 0, 0),
+    ]
 
 
 def test_wilson_interval_of_a_known_binomial() -> None:

@@ -1,0 +1,144 @@
+"""The sim-to-sim gap: the CPU evaluation's episodes rolled out again in MJX (on CPU), the simulator of training.
+
+Each episode gets the same height map, randomized parameters, start pose and command (with the same heading
+hold) as in C MuJoCo (`envs.evaluation`), through `Go1Env.reset_explicit`; observation noise and pushes follow
+the same distributions but come from JAX's RNG, so single episodes differ and only statistics compare. The
+metrics are the same `Tally`. One difference of bookkeeping: when an episode ends, the MJX env has already
+auto-reset, so its last step counts with the fresh state's zero velocity (one step of `ctrl_dt` per episode).
+
+A policy that succeeds here and fails in C MuJoCo exploits MJX (float32, few solver iterations, its own
+height-field collision); `train.py eval --also-mjx` prints the difference per policy and terrain.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from envs import commands as commands_lib
+from envs import evaluation
+from envs.config import EnvConfig
+from envs.go1_env import Go1Env
+
+
+def mjx_config(cfg: EnvConfig, nominal: bool) -> EnvConfig:
+    """The evaluation's env: nominal if asked, and commands never resampled within an episode."""
+    cfg = evaluation.nominal_config(cfg) if nominal else cfg
+    return dataclasses.replace(cfg, commands=dataclasses.replace(cfg.commands, resample_s=2 * cfg.episode_s))
+
+
+class MjxSuite:
+    """The episodes as one MJX batch: built and compiled once, then rolled out for each policy."""
+
+    def __init__(self, cfg: EnvConfig, episodes: Sequence[evaluation.Episode], nominal: bool = False) -> None:
+        self.cfg = mjx_config(cfg, nominal)
+        self.episodes = list(episodes)
+        self.env = Go1Env(self.cfg)
+        heights = np.stack([evaluation._episode_map(self.cfg, ep) for ep in episodes])
+        drs = [evaluation._episode_dr(self.cfg, ep, nominal) for ep in episodes]
+        hold = np.array([evaluation.HEADING_HOLD[ep.command] for ep in episodes])
+        n = len(episodes)
+        command = commands_lib.Command(
+            value=jnp.asarray([evaluation.COMMANDS[ep.command] for ep in episodes], jnp.float32),
+            heading=jnp.zeros(n),
+            heading_mode=jnp.asarray(hold),
+        )
+        qpos = evaluation.start_qpos(self.cfg, episodes, heights, self.env.home_qpos)
+        keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray([40_000 + ep.seed for ep in episodes]))
+        self._start = (
+            keys,
+            jnp.asarray(heights),
+            jax.tree.map(lambda *x: jnp.stack(x), *drs),
+            command,
+            jnp.asarray(qpos, jnp.float32),
+            jnp.asarray([max(ep.terrain, 0) for ep in episodes], jnp.int32),
+            jnp.asarray([ep.level for ep in episodes], jnp.int32),
+        )
+        self._reset = jax.jit(jax.vmap(self.env.reset_explicit))
+        self._step = jax.jit(jax.vmap(self.env.step))
+        self.mass = float(self.env.mj_model.body_subtreemass[1])
+
+    def run(self, policy: evaluation.Policy) -> list[evaluation.EpisodeResult]:
+        """Roll every episode out under `policy` (a batch of observations -> actions, as for the twin)."""
+        state = self._reset(*self._start)
+        tally = evaluation.Tally(self.cfg, self.episodes, self.mass)
+        first = np.ones(len(self.episodes), bool)
+        for _ in range(self.cfg.episode_steps):
+            obs = {k: np.asarray(v) for k, v in state.obs.items()}
+            actions = np.asarray(policy(obs, first), np.float32)
+            first[:] = False
+            state = self._step(state, jnp.asarray(actions))
+            s = _host(state)
+            tally.add(s["qpos"], s["qvel"], s["torques"], s["yaw_rate_cmd"], s["fell"], s["done"])
+            if not tally.alive.any():
+                break
+        return tally.results()
+
+
+def _host(state: Any) -> dict[str, np.ndarray]:
+    """What the tally needs from a batched state, copied to the host in one transfer."""
+    return jax.device_get(
+        {
+            "qpos": state.data.qpos,
+            "qvel": state.data.qvel,
+            "torques": state.data.actuator_force,
+            "yaw_rate_cmd": state.info["command"].value[:, 2],
+            "fell": state.metrics["episode/fell"] > 0,
+            "done": state.done > 0,
+        }
+    )
+
+
+def gap_rows(c_rows: list[dict[str, Any]], mjx_rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per policy and terrain (over all levels): success and progress in C MuJoCo and in MJX, and MJX - C."""
+    out = []
+    for policy in dict.fromkeys(r["policy"] for r in c_rows):
+        for terrain in dict.fromkeys(r["terrain"] for r in c_rows):
+            c = [r for r in c_rows if r["policy"] == policy and r["terrain"] == terrain]
+            m = [r for r in mjx_rows if r["policy"] == policy and r["terrain"] == terrain]
+            if not c or not m:
+                continue
+            row = {"policy": policy, "terrain": terrain, "episodes": sum(r["episodes"] for r in c)}
+            for label, rows in (("c", c), ("mjx", m)):
+                n = sum(r["episodes"] for r in rows)
+                row[f"success_{label}"] = sum(r["success_rate"] * r["episodes"] for r in rows) / n
+                row[f"falls_{label}"] = sum(r["falls"] for r in rows)
+                row[f"progress_{label}"] = sum(r["progress_m"] * r["episodes"] for r in rows) / n
+            row["success_gap"] = row["success_mjx"] - row["success_c"]
+            row["progress_gap"] = row["progress_mjx"] - row["progress_c"]
+            out.append(row)
+    return out
+
+
+def print_gap(rows: list[dict[str, Any]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(
+        "policy",
+        "terrain",
+        "n",
+        "success C",
+        "success MJX",
+        "MJX - C",
+        "falls C / MJX",
+        "progress C / MJX [m]",
+        title="Sim-to-sim gap (C MuJoCo vs MJX, same episodes)",
+    )
+    for r in rows:
+        table.add_row(
+            r["policy"],
+            r["terrain"],
+            str(r["episodes"]),
+            f"{r['success_c']:.2f}",
+            f"{r['success_mjx']:.2f}",
+            f"{r['success_gap']:+.2f}",
+            f"{r['falls_c']} / {r['falls_mjx']}",
+            f"{r['progress_c']:.2f} / {r['progress_mjx']:.2f}",
+        )
+    Console(width=max(Console().width, 120)).print(table)
