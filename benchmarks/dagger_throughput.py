@@ -19,7 +19,10 @@ import time
 import jax
 import jax.numpy as jnp
 
-sys.path.insert(0, str(pathlib.Path(__file__).parent))
+sys.path[:0] = [
+    str(pathlib.Path(__file__).parent),
+    str(pathlib.Path(__file__).parents[1]),
+]  # + the repo root (no install needed)
 from _timing import env_steps_per_second  # noqa: E402
 
 

@@ -12,7 +12,10 @@ import sys
 
 import jax
 
-sys.path.insert(0, str(pathlib.Path(__file__).parent))
+sys.path[:0] = [
+    str(pathlib.Path(__file__).parent),
+    str(pathlib.Path(__file__).parents[1]),
+]  # + the repo root (no install needed)
 from _playground import go1_joystick  # noqa: E402
 from _timing import env_steps_per_second  # noqa: E402
 

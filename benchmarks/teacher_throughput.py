@@ -23,7 +23,10 @@ import time
 
 import jax
 
-sys.path.insert(0, str(pathlib.Path(__file__).parent))
+sys.path[:0] = [
+    str(pathlib.Path(__file__).parent),
+    str(pathlib.Path(__file__).parents[1]),
+]  # + the repo root (no install needed)
 
 
 def ours(updates: int, num_envs: int) -> dict:
