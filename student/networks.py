@@ -20,6 +20,43 @@ from teacher.config import NetworkConfig
 from teacher.networks import MLP, TeacherParams
 
 
+class CausalConv(nn.Module):
+    """Causal dilated 1-D convolution over axis -2, written as `kernel` shifted matmuls.
+
+    By hand because XLA:CPU compiles `lax.conv` inside a loop (the `lax.scan` of a DAgger fit) to a naive
+    kernel, ~1000x slower than at top level (measured: 4.4 s per gradient step at batch 2048); matmuls stay fast
+    everywhere. Same parameters and output as `nn.Conv(features, (kernel,), kernel_dilation=(dilation,),
+    padding="CAUSAL")` (tests/student/test_networks.py)."""
+
+    features: int
+    kernel: int
+    dilation: int = 1
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        w = self.param("kernel", nn.initializers.lecun_normal(), (self.kernel, x.shape[-1], self.features))
+        b = self.param("bias", nn.initializers.zeros, (self.features,))
+        t, reach = x.shape[-2], (self.kernel - 1) * self.dilation
+        padded = jnp.pad(x, [(0, 0)] * (x.ndim - 2) + [(reach, 0), (0, 0)])
+        taps = [padded[..., j * self.dilation : j * self.dilation + t, :] @ w[j] for j in range(self.kernel)]
+        return sum(taps) + b
+
+
+class PairConv(nn.Module):
+    """Kernel-2, stride-2 convolution over axis -2 (`nn.Conv(features, (2,), strides=(2,), padding="VALID")`),
+    as one matmul over adjacent pairs of frames (see CausalConv for why)."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        w = self.param("kernel", nn.initializers.lecun_normal(), (2, x.shape[-1], self.features))
+        b = self.param("bias", nn.initializers.zeros, (self.features,))
+        pairs = x.shape[-2] // 2
+        x = x[..., : 2 * pairs, :].reshape((*x.shape[:-2], pairs, 2 * x.shape[-1]))
+        return x @ w.reshape(-1, self.features) + b
+
+
 class TCNEncoder(nn.Module):
     """Lee et al. 2020's TCN: per-frame embedding, then causal dilated convs each followed by a stride-2 conv."""
 
@@ -30,10 +67,13 @@ class TCNEncoder(nn.Module):
     def __call__(self, history: jax.Array) -> jax.Array:
         c = self.cfg
         x = nn.elu(nn.Dense(c.channels)(history))  # [..., H, C]
+        n = 0  # parameter names as nn.Conv's automatic ones (Conv_0, Conv_1, ...), so checkpoints keep loading
         for d in c.dilations:
-            x = nn.elu(nn.Conv(c.channels, (c.kernel,), kernel_dilation=(d,), padding="CAUSAL")(x))
+            x = nn.elu(CausalConv(c.channels, c.kernel, d, name=f"Conv_{n}")(x))
+            n += 1
             if x.shape[-2] >= 2:
-                x = nn.elu(nn.Conv(c.channels, (2,), strides=(2,), padding="VALID")(x))
+                x = nn.elu(PairConv(c.channels, name=f"Conv_{n}")(x))
+                n += 1
         x = x.reshape((*x.shape[:-2], -1))
         return nn.Dense(self.latent_size)(nn.elu(nn.Dense(128)(x)))
 

@@ -1,0 +1,61 @@
+"""The student's TCN: the hand-written convolutions equal flax's nn.Conv with the same parameters, and stay
+fast inside lax.scan on CPU (where nn.Conv is compiled to a naive loop)."""
+
+from __future__ import annotations
+
+import time
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from student import networks
+from student.config import StudentNetworkConfig
+
+
+class ReferenceTCN(nn.Module):
+    """The encoder written with nn.Conv (what networks.TCNEncoder replaces)."""
+
+    cfg: StudentNetworkConfig
+    latent_size: int
+
+    @nn.compact
+    def __call__(self, history: jax.Array) -> jax.Array:
+        c = self.cfg
+        x = nn.elu(nn.Dense(c.channels)(history))
+        for d in c.dilations:
+            x = nn.elu(nn.Conv(c.channels, (c.kernel,), kernel_dilation=(d,), padding="CAUSAL")(x))
+            if x.shape[-2] >= 2:
+                x = nn.elu(nn.Conv(c.channels, (2,), strides=(2,), padding="VALID")(x))
+        x = x.reshape((*x.shape[:-2], -1))
+        return nn.Dense(self.latent_size)(nn.elu(nn.Dense(128)(x)))
+
+
+@pytest.mark.parametrize("history_len", [50, 13])
+def test_tcn_equals_the_nn_conv_reference(history_len: int) -> None:
+    cfg = StudentNetworkConfig(history_len=history_len)
+    x = jax.random.normal(jax.random.PRNGKey(0), (3, history_len, 45))
+    ours, ref = networks.TCNEncoder(cfg, 32), ReferenceTCN(cfg, 32)
+    params = ours.init(jax.random.PRNGKey(1), x)
+    ref_params = ref.init(jax.random.PRNGKey(2), x)
+    assert jax.tree.map(jnp.shape, params) == jax.tree.map(jnp.shape, ref_params)  # checkpoints load either way
+    np.testing.assert_allclose(ours.apply(params, x), ref.apply(params, x), rtol=1e-4, atol=1e-5)
+
+
+def test_tcn_gradient_steps_inside_scan_are_fast() -> None:
+    cfg = StudentNetworkConfig()
+    enc = networks.TCNEncoder(cfg, 32)
+    x = jax.random.normal(jax.random.PRNGKey(0), (512, cfg.history_len, 45))
+    params = enc.init(jax.random.PRNGKey(1), x)
+    grad = jax.grad(lambda p: jnp.sum(enc.apply(p, x) ** 2))
+
+    def body(p: dict, _: None) -> tuple[dict, None]:
+        return jax.tree.map(lambda a, g: a - 1e-4 * g, p, grad(p)), None
+
+    steps = jax.jit(lambda p: jax.lax.scan(body, p, None, 8)[0])
+    jax.block_until_ready(steps(params))
+    t = time.perf_counter()
+    jax.block_until_ready(steps(params))
+    assert time.perf_counter() - t < 5.0  # nn.Conv took ~1 s per step here at this batch
