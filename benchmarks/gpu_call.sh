@@ -3,8 +3,9 @@
 #   bench  MINUTES   env throughput (ours at 8192 envs per terrain type + Playground's rough Go1, same process),
 #                    then train the teacher for MINUTES wall-clock minutes
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
-#   student ITERS    DAgger for ITERS iterations from the teacher carried in .carry/teacher (at most STUDENT_SECONDS, default 300),
-#                    bringing back the best iterate (else the newest), summary.json and metrics.csv
+#   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
+#                    .carry/teacher (at most STUDENT_SECONDS, default 300), bringing back the best iterate
+#                    (else the newest), summary.json and metrics.csv
 # Everything that should come back is copied to $OUT (at most 8 files): the newest checkpoint's files,
 # metrics.csv and one log.
 set -uo pipefail
@@ -19,6 +20,7 @@ run=/tmp/run
 if [ "$mode" = student ]; then
   srun=/tmp/student
   timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher .carry/teacher --run-dir $srun --dagger.iterations "$minutes" \
+    --dagger.mode "${MODE:-dagger}" \
     --save-buffer-mb 0 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
   best=$srun/best
   [ -d $best ] || best=$(ls -d $srun/iterate_* | tail -1)
