@@ -563,10 +563,11 @@ def evaluate(
 
         mjx_suite = sim2sim.MjxSuite(cfg, episodes, run.nominal)
         mjx_results = {name: mjx_suite.run(factory()) for name, factory in factories.items()}
-        gap = sim2sim.gap_rows(rows, [row for name, rs in mjx_results.items() for row in aggregate(name, rs)])
+        mjx_rows = [row for name, rs in mjx_results.items() for row in aggregate(name, rs)]
+        gap = sim2sim.gap_rows(rows, mjx_rows)
         sim2sim.print_gap(gap)
         results.update({f"{name} [mjx]": rs for name, rs in mjx_results.items()})
-        rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
+        rows = rows + [{**row, "policy": f"{row['policy']} [mjx]"} for row in mjx_rows]
     paths = write_report(rows, results, run.out_dir, gap)
     if run.video:
         name, factory = next(iter(factories.items()))
