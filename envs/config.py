@@ -225,6 +225,7 @@ def validate(cfg: EnvConfig) -> EnvConfig:
     )
     _check(0 < t.platform < t.size, "terrain.platform", f"must be in (0, size) (e.g. 1.0), got {t.platform}")
     _check(t.num_levels >= 2, "terrain.num_levels", f"must be >= 2 (e.g. 10), got {t.num_levels}")
+    _check(t.bank_size >= 0, "terrain.bank_size", f"must be >= 0 (0 = a fresh map per reset), got {t.bank_size}")
     _check(
         0 <= t.max_init_level < t.num_levels,
         "terrain.max_init_level",

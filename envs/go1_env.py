@@ -77,6 +77,7 @@ class Go1Env:
         self._data0 = data0
         p = np.asarray(t.proportions, np.float64)
         self._type_probs = p / p.sum()
+        self._bank = terrain_lib.bank(t) if t.bank_size > 0 else None
 
     # ------------------------------------------------------------------------------------------------
     # brax Env interface
@@ -159,7 +160,7 @@ class Go1Env:
         """qpos, qvel, per-episode info and first observation of a new episode (no physics needed)."""
         cfg = self.cfg
         k_map, k_dr, k_cmd, k_yaw, k_push, k_noise = jax.random.split(key, 6)
-        heights = terrain_lib.generate(cfg.terrain, k_map, terrain_type, level)
+        heights = self._map(k_map, terrain_type, level)
         dr = randomize.sample(cfg.randomization, k_dr)
         yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
         quat = jnp.array([jnp.cos(0.5 * yaw), 0.0, 0.0, jnp.sin(0.5 * yaw)])
@@ -348,7 +349,7 @@ class Go1Env:
     def essential_state(self, state: State) -> dict[str, Any]:
         """What `restore_state` needs to continue a (batched) state exactly: no height maps, no derived data.
 
-        Height maps are regenerated from (map_key, terrain_type, terrain_level); of mjx.Data only the fields
+        Height maps are recomputed from (map_key, terrain_type, terrain_level); of mjx.Data only the fields
         the next step reads are kept. About 1 KB per env instead of ~100 KB.
         """
         # terminal_obs is an output of step, never read by the next one.
@@ -360,9 +361,7 @@ class Go1Env:
         """Inverse of `essential_state` (batched; jit it)."""
         t = self.cfg.terrain
         info = dict(saved["info"])
-        heights = jax.vmap(lambda k, ty, lv: terrain_lib.generate(t, k, ty, lv))(
-            info["map_key"], info["terrain_type"], info["terrain_level"]
-        )
+        heights = jax.vmap(self._map)(info["map_key"], info["terrain_type"], info["terrain_level"])
         info["hfield"] = terrain_lib.to_elevation(heights, t.max_height).reshape(heights.shape[0], -1)
         info["terminal_obs"] = saved["obs"]
         n = heights.shape[0]
@@ -375,6 +374,15 @@ class Go1Env:
 
     # ------------------------------------------------------------------------------------------------
     # Pieces
+
+    def _map(self, key: jax.Array, terrain_type: jax.Array, level: jax.Array) -> jax.Array:
+        """A new episode's height map [cells, cells] [m]: a pure function of (key, type, level), drawn from the
+        map bank (or generated, with terrain.bank_size = 0)."""
+        t = self.cfg.terrain
+        if self._bank is None:
+            return terrain_lib.generate(t, key, terrain_type, level)
+        elevation = self._bank[terrain_type, level, jax.random.randint(key, (), 0, t.bank_size)]
+        return terrain_lib.from_elevation(elevation.reshape(t.cells, t.cells), t.max_height)
 
     def _heights(self, info: dict[str, Any]) -> jax.Array:
         """The env's terrain heights [m], [cells, cells]."""

@@ -28,6 +28,7 @@ array namespace (`jax.numpy` or `numpy`), so the MJX env and the CPU twin share 
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
@@ -76,6 +77,13 @@ class TerrainConfig:
     """Envs start at a random level in 0 .. max_init_level (legged_gym starts below 5)."""
     height_limit: float = 0.0
     """Bound on |height| the height field can hold [m]; 0 derives it from the generator's formulas."""
+    bank_size: int = 16
+    """Maps per (type, level) in the training map bank, generated once when the env is built; every reset
+    draws one of them for its (type, level). 0 generates a fresh map at every reset instead (under vmap that
+    means generating one for every env at every step, since auto-reset is a select; see benchmarks/RESULTS.md).
+    Evaluation always generates fresh maps, so no evaluated map is ever trained on."""
+    bank_seed: int = 0
+    """Seed of the map bank."""
 
     @property
     def cells(self) -> int:
@@ -186,6 +194,27 @@ def generate(cfg: TerrainConfig, key: jax.Array, terrain_type: jax.Array, level:
         ]
     )
     return maps[terrain_type]
+
+
+@functools.lru_cache(maxsize=4)  # envs built from one config (tests, eval workers) share one bank
+def bank(cfg: TerrainConfig) -> jax.Array:
+    """The training map bank: elevations (see `to_elevation`) [types, levels, bank_size, cells * cells].
+
+    Map k of (type, level) is `generate(cfg, fold_in(fold_in(fold_in(PRNGKey(bank_seed), type), level), k), ...)`.
+    Generated in batches so that the obstacle type's [20, cells, cells] intermediate stays small.
+    """
+    types, levels, k = len(TERRAIN_NAMES), cfg.num_levels, cfg.bank_size
+    grid = jnp.meshgrid(jnp.arange(types), jnp.arange(levels), jnp.arange(k), indexing="ij")
+    t, lv, i = (a.reshape(-1) for a in grid)
+    root = jax.random.PRNGKey(cfg.bank_seed)
+
+    def one(args: tuple[jax.Array, jax.Array, jax.Array]) -> jax.Array:
+        tt, ll, kk = args
+        key = jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(root, tt), ll), kk)
+        return to_elevation(generate(cfg, key, tt, ll), cfg.max_height).reshape(-1)
+
+    maps = jax.jit(lambda xs: jax.lax.map(one, xs, batch_size=32))((t, lv, i))
+    return maps.reshape(types, levels, k, -1)
 
 
 def to_elevation(heights: Any, max_height: float) -> Any:

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
 
+import envs
 from envs import robot, terrain
 from envs.terrain import TerrainConfig, TerrainType
 
@@ -113,3 +116,27 @@ def test_model_has_the_terrain_grid() -> None:
     m = robot.build_model(robot.PhysicsConfig(), CFG.cells, CFG.half_extent, CFG.max_height)
     assert (m.hfield_nrow[0], m.hfield_ncol[0]) == (CFG.cells, CFG.cells)
     assert m.body_subtreemass[1] == pytest.approx(12.74, abs=0.01)
+
+
+def test_resets_draw_their_maps_from_the_bank(env: envs.Go1Env, rollout: dict) -> None:
+    """Every reset's map is one of the bank's maps for its (type, level); the bank's maps are the generator's,
+    distinct within a (type, level); bank_size = 0 generates instead."""
+    t = env.cfg.terrain
+    bank = np.asarray(env._bank)
+    assert bank.shape == (len(terrain.TERRAIN_NAMES), t.num_levels, t.bank_size, t.cells**2)
+    first = rollout["first"].info
+    for e in range(first["hfield"].shape[0]):
+        candidates = bank[int(first["terrain_type"][e]), int(first["terrain_level"][e])]
+        err = np.abs(candidates - np.asarray(first["hfield"][e])[None]).max(axis=1)
+        assert err.min() < 1e-6
+    key = jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(t.bank_seed), 1), 7), 3)
+    expected = terrain.to_elevation(terrain.generate(t, key, jnp.int32(1), jnp.int32(7)), t.max_height)
+    np.testing.assert_allclose(bank[1, 7, 3], np.asarray(expected).ravel(), atol=1e-6)
+    rough = bank[terrain.TerrainType.ROUGH, 5]
+    assert len({m.tobytes() for m in rough}) == t.bank_size
+    fresh = envs.Go1Env(dataclasses.replace(env.cfg, terrain=dataclasses.replace(t, bank_size=0)))
+    k = jax.random.PRNGKey(5)
+    np.testing.assert_array_equal(
+        np.asarray(fresh._map(k, jnp.int32(1), jnp.int32(7))),
+        np.asarray(terrain.generate(t, k, jnp.int32(1), jnp.int32(7))),
+    )

@@ -1,0 +1,148 @@
+"""Where an env step's time goes: the full env and its physics alone, at one env count, in one process.
+
+Rows (each a jitted `lax.scan` of `unroll` steps with uniform random actions, median of 3 timed calls):
+  env, map bank              the default env (terrain.bank_size > 0: resets draw maps from a bank)
+  env, fresh map per reset   terrain.bank_size = 0: every reset generates its map (under vmap: every env, every
+                             step, because auto-reset is a select)
+  env, feet only             the default env with physics.knee_contacts = False (a different robot: only the
+                             feet touch the terrain)
+  physics, per-env models    only the substeps of `mjx.step`, each env with its own map and DR parameters
+                             (the terrain mix, then flat ground)
+  physics, one shared model  flat ground, one unbatched model (no DR)
+  physics, feet only         the shared model with the knee bumpers' terrain contact turned off
+The differences price the parts: the env minus physics is observation, reward, geometric checks and reset;
+per-env minus shared is the cost of batching the model; knees off is the price of the 4 extra sphere-terrain pairs.
+The shared-model rows use flat ground so that every env's start height matches the one map.
+
+Usage: python benchmarks/env_profile.py --num-envs 8192 --unroll 50     # GPU
+       JAX_PLATFORMS=cpu python benchmarks/env_profile.py --num-envs 64 --unroll 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import pathlib
+import sys
+
+import jax
+import jax.numpy as jnp
+from mujoco import mjx
+
+sys.path[:0] = [
+    str(pathlib.Path(__file__).parent),
+    str(pathlib.Path(__file__).parents[1]),
+]  # + the repo root (no install needed)
+from _timing import env_steps_per_second  # noqa: E402
+
+import envs  # noqa: E402
+
+
+@dataclasses.dataclass
+class PhysicsState:
+    """Just enough of a State for `env_steps_per_second` (it averages `reward`)."""
+
+    data: mjx.Data
+    reward: jax.Array
+
+
+jax.tree_util.register_dataclass(PhysicsState, data_fields=["data", "reward"], meta_fields=[])
+
+
+def physics_step(env: envs.Go1Env, model: mjx.Model | None):
+    """One control step of physics only: PD targets from the action, `substeps` x mjx.step."""
+    pose = jnp.asarray(env.default_pose)
+
+    def step(s: PhysicsState, action: jax.Array, m: mjx.Model) -> PhysicsState:
+        d = s.data.replace(ctrl=pose + env.cfg.action_scale * action)
+        d = jax.lax.fori_loop(0, env.cfg.substeps, lambda _, x: mjx.step(m, x), d)
+        return PhysicsState(d, d.qpos[2])
+
+    if model is None:  # per-env models, carried with the data
+        return step
+    return lambda s, a: step(s, a, model)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--num-envs", type=int, default=64)
+    parser.add_argument("--unroll", type=int, default=50)
+    parser.add_argument("--out", type=pathlib.Path, default=None)
+    args = parser.parse_args()
+    n, device = args.num_envs, jax.devices()[0].device_kind
+    keys = jax.random.split(jax.random.PRNGKey(0), n)
+    rows = []
+
+    def record(label: str, sps: float, compile_s: float, **extra: object) -> None:
+        row = {"part": label, "num_envs": n, "env_steps_per_s": round(sps), "compile_s": round(compile_s, 1)}
+        row.update(extra, device=device)
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+
+    cfg = envs.rough()
+    fresh_cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, bank_size=0))
+    feet_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_contacts=False))
+    variants = (("env, map bank", cfg), ("env, fresh map per reset", fresh_cfg), ("env, feet only", feet_cfg))
+    for label, c in variants:
+        env = envs.Go1Env(c)
+        state = jax.jit(jax.vmap(env.reset))(keys)
+        record(label, *env_steps_per_second(jax.vmap(env.step), state, n, env.action_size, unroll=args.unroll))
+
+    env = envs.Go1Env(cfg)
+    batched = jax.vmap(physics_step(env, None))
+
+    def per_env(c: _Carry, a: jax.Array) -> _Carry:
+        return _Carry(batched(c.state, a, c.models), c.models)
+
+    mix = jax.jit(jax.vmap(env.reset))(keys)
+    flat = jax.jit(jax.vmap(env.reset_to))(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+    for label, state in (("physics, per-env models (mix)", mix), ("physics, per-env models (flat)", flat)):
+        models = jax.jit(jax.vmap(env._model))(state.info)
+        carry = _Carry(PhysicsState(state.data, jnp.zeros(n)), models)
+        record(label, *env_steps_per_second(per_env, carry, n, env.action_size, unroll=args.unroll))
+    state = flat
+    ps = PhysicsState(state.data, jnp.zeros(n))
+    shared = env.mjx_model.replace(hfield_data=state.info["hfield"][0])
+    record(
+        "physics, one shared model",
+        *env_steps_per_second(jax.vmap(physics_step(env, shared)), ps, n, env.action_size, unroll=args.unroll),
+        ncon=int(env._data0._impl.contact.dist.shape[0]),
+        nefc=int(env._data0._impl.efc_J.shape[0]),
+    )
+    feet_env = envs.Go1Env(feet_cfg)
+    feet = feet_env.mjx_model.replace(hfield_data=state.info["hfield"][0])
+    d0 = mjx.make_data(feet, impl="jax")
+    data = jax.vmap(lambda q: d0.replace(qpos=q))(state.data.qpos)
+    record(
+        "physics, feet only",
+        *env_steps_per_second(
+            jax.vmap(physics_step(env, feet)), PhysicsState(data, jnp.zeros(n)), n, env.action_size, args.unroll
+        ),
+        ncon=int(d0._impl.contact.dist.shape[0]),
+        nefc=int(d0._impl.efc_J.shape[0]),
+    )
+    if args.out:
+        args.out.write_text(json.dumps(rows, indent=1))
+    print(f"\ndevice: {device}\n| part | envs | env-steps/s |\n|---|---|---|")
+    for r in rows:
+        print(f"| {r['part']} | {r['num_envs']} | {r['env_steps_per_s']:,} |")
+
+
+@dataclasses.dataclass
+class _Carry:
+    """Physics state with the per-env models carried beside it (so they are batched like the data)."""
+
+    state: PhysicsState
+    models: mjx.Model
+
+    @property
+    def reward(self) -> jax.Array:
+        return self.state.reward
+
+
+jax.tree_util.register_dataclass(_Carry, data_fields=["state", "models"], meta_fields=[])
+
+
+if __name__ == "__main__":
+    main()
