@@ -56,6 +56,10 @@ class PhysicsConfig:
     """Nominal PD stiffness of every joint servo [N*m/rad]."""
     kd: float = 0.8
     """Nominal PD damping of every joint servo [N*m*s/rad]."""
+    knee_contacts: bool = True
+    """Knee bumper spheres collide with the terrain. Off, only the feet do (as in Playground's Go1): half the
+    contacts, but a knee meeting a step is then caught only by the geometric shank check (penalised, and a fall
+    past EnvConfig.shank_fall_depth). Changing it changes the physics: retrain the teacher."""
 
 
 def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float) -> mujoco.MjModel:
@@ -69,6 +73,11 @@ def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_
     spec.option.timestep = physics.timestep
     spec.option.iterations = physics.iterations
     spec.option.ls_iterations = physics.ls_iterations
+    # C MuJoCo's native convex collider (its default since 3.2) lets a foot sphere wedge into a stair riser's
+    # steep height-field prism, held there by ~1 kN of contact force: the teacher climbed 0/12 stairs-up
+    # episodes in C MuJoCo but 12/12 with libccd, as in MJX, whose collider is its own (benchmarks/RESULTS.md,
+    # "Sim-to-sim"). MJX ignores the flag.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_NATIVECCD
     spec.add_hfield(
         name=TERRAIN,
         size=[half_extent, half_extent, 2.0 * max_height, 0.05],
@@ -88,6 +97,9 @@ def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_
         friction=[1.0, 0.005, 0.0001],
         rgba=[0.55, 0.6, 0.65, 1.0],
     )
+    if not physics.knee_contacts:
+        for name in KNEES:
+            spec.geom(name).conaffinity = 0
     model = spec.compile()
     model.actuator_gainprm[:, 0] = physics.kp
     model.actuator_biasprm[:, 1] = -physics.kp
