@@ -5,7 +5,7 @@
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (at most STUDENT_SECONDS, default 300), bringing back the best iterate
-#                    (else the newest), summary.json and metrics.csv
+#                    (else the newest), summary.json and metrics.csv in $OUT/$NAME (default: student)
 # Everything that should come back is copied to $OUT (at most 8 files): the newest checkpoint's files,
 # metrics.csv and one log.
 set -uo pipefail
@@ -13,20 +13,21 @@ mode=$1
 minutes=$2
 source .whl/install-on-gpu.sh || exit 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_FLAGS=--xla_gpu_triton_gemm_any=true
-log=$OUT/log.txt
+log=$OUT/log_${NAME:-$mode}.txt
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 git log -1 --format='commit %H' 2>/dev/null | tee -a "$log" || true
 run=/tmp/run
 if [ "$mode" = student ]; then
-  srun=/tmp/student
+  srun=/tmp/${NAME:-student}
   timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher .carry/teacher --run-dir $srun --dagger.iterations "$minutes" \
     --dagger.mode "${MODE:-dagger}" \
     --save-buffer-mb 0 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
   best=$srun/best
   [ -d $best ] || best=$(ls -d $srun/iterate_* | tail -1)
-  mkdir -p "$OUT/student" && cp $best/* "$OUT/student/"
-  cp $srun/summary.json $srun/metrics.csv "$OUT/" 2>/dev/null
-  ls -la "$OUT" "$OUT/student" | tee -a "$log"
+  out=$OUT/${NAME:-student}
+  mkdir -p "$out" && cp $best/* "$out/"
+  cp $srun/summary.json $srun/metrics.csv "$out/" 2>/dev/null
+  ls -la "$out" | tee -a "$log"
   exit 0
 fi
 if [ "$mode" = bench ]; then

@@ -6,9 +6,10 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-from envs.config import ConfigError
+from envs.config import ConfigError, EnvConfig
 
 BETA_SCHEDULES = ("indicator", "exponential", "linear", "constant")
+LEVELS = ("uniform", "curriculum")
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,10 @@ class DaggerConfig:
     """Parallel envs of each rollout."""
     rollout_length: int = 100
     """Steps per env per iteration; D_i holds num_envs * rollout_length labelled frames."""
+    levels: str = "uniform"
+    """Terrain levels of the rollouts: `uniform` keeps every env at a level drawn uniformly from all of them
+    (curriculum off), so the student visits the hard terrain it is evaluated on; `curriculum` uses the
+    teacher's (envs start at levels 0..max_init_level and move up as they succeed)."""
     iterations: int = 10
     """DAgger iterations N (the first is behaviour cloning when beta_1 = 1)."""
     beta_schedule: str = "indicator"
@@ -135,6 +140,7 @@ def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
     """Raise ConfigError naming the first invalid field; `episode_steps` bounds the history length."""
     d, n = run.dagger, run.network
     _check(d.mode in ("dagger", "bc"), "dagger.mode", f"must be 'dagger' or 'bc', got {d.mode!r}")
+    _check(d.levels in LEVELS, "dagger.levels", f"must be one of {LEVELS}, got {d.levels!r}")
     _check(d.beta_schedule in BETA_SCHEDULES, "dagger.beta_schedule", f"must be one of {BETA_SCHEDULES}")
     _check(0.0 <= d.beta_p <= 1.0, "dagger.beta_p", f"beta must be in [0, 1] (e.g. 0.5), got {d.beta_p}")
     for name in ("num_envs", "rollout_length", "iterations", "minibatch_size", "eval_envs", "eval_steps"):
@@ -169,3 +175,13 @@ def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
     _check(all(x >= 1 for x in n.dilations), "network.dilations", f"must be >= 1, got {n.dilations}")
     _check(run.save_buffer_mb >= 0, "save_buffer_mb", f"must be >= 0, got {run.save_buffer_mb}")
     return run
+
+
+def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:
+    """The teacher's env as DAgger rolls it out: its terrain levels set by `d.levels` (nothing else differs,
+    so observations and the teacher's labels are those of training)."""
+    if d.levels == "curriculum":
+        return env
+    terrain = dataclasses.replace(env.terrain, max_init_level=env.terrain.num_levels - 1)
+    curriculum = dataclasses.replace(env.curriculum, enabled=False)
+    return dataclasses.replace(env, terrain=terrain, curriculum=curriculum)

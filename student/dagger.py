@@ -38,7 +38,7 @@ import envs
 from envs import configio, observations
 from student import buffer as buffer_lib
 from student import checkpoint, networks, no_regret
-from student.config import StudentRun, beta, smoke, validate
+from student.config import StudentRun, beta, rollout_env_config, smoke, validate
 from teacher import checkpoint as teacher_ckpt
 from teacher.train import summarize_rollout
 
@@ -248,7 +248,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     d = cfg.dagger
     env_cfg = teacher.run.env
     check_teacher_matches_env(teacher, env_cfg, cfg.teacher)
-    env = envs.Go1Env(env_cfg)
+    env = envs.Go1Env(rollout_env_config(env_cfg, d))
     fns = make_dagger(env, teacher, cfg)
     run_dir = pathlib.Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)

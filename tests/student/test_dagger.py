@@ -16,10 +16,11 @@ import numpy as np
 import pytest
 
 import envs
+from envs import observations
 from student import buffer as buffer_lib
 from student import checkpoint as student_ckpt
 from student import dagger, networks
-from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, validate
+from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, rollout_env_config, validate
 from teacher import checkpoint as teacher_ckpt
 from teacher.config import NetworkConfig, TeacherRun
 from tests.conftest import smoke_config
@@ -147,9 +148,23 @@ def test_bc_mode_never_lets_the_student_drive() -> None:
     assert [beta(d, i) for i in range(1, 6)] == [1.0, 0.75, 0.5, 0.25, 0.0]
 
 
+def test_uniform_levels_cover_every_level_without_curriculum() -> None:
+    cfg = smoke_config()
+    uniform = rollout_env_config(cfg, DaggerConfig())
+    assert uniform.terrain.max_init_level == cfg.terrain.num_levels - 1
+    assert not uniform.curriculum.enabled
+    assert observations.layout(uniform) == observations.layout(cfg)  # the teacher's inputs are unchanged
+    assert rollout_env_config(cfg, DaggerConfig(levels="curriculum")) == cfg
+
+
 @pytest.mark.parametrize(
     "change, field",
-    [({"beta_p": 1.5}, "dagger.beta_p"), ({"num_envs": 0}, "dagger.num_envs"), ({"mode": "x"}, "dagger.mode")],
+    [
+        ({"beta_p": 1.5}, "dagger.beta_p"),
+        ({"num_envs": 0}, "dagger.num_envs"),
+        ({"mode": "x"}, "dagger.mode"),
+        ({"levels": "hard"}, "dagger.levels"),
+    ],
 )
 def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
     bad = dataclasses.replace(StudentRun(), dagger=dataclasses.replace(DaggerConfig(), **change))
