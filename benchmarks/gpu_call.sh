@@ -16,7 +16,7 @@ source .whl/install-on-gpu.sh || exit 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_FLAGS=--xla_gpu_triton_gemm_any=true
 log=$OUT/log_${NAME:-$mode}.txt
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
-git log -1 --format='commit %H' 2>/dev/null | tee -a "$log" || true
+# (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
 if [ "$mode" = student ]; then
   srun=/tmp/${NAME:-student}

@@ -4,8 +4,11 @@ MuJoCo Playground's brax PPO on Go1JoystickRoughTerrain (impl="jax") at Playgrou
 Ours: `teacher.train.make_train` at TeacherRun() defaults (4096 envs x 24 steps, 5 epochs x 4 minibatches,
 height scan and per-env maps included), timed over `--updates` updates after two warm-up updates.
 Playground: `brax.training.agents.ppo.train` with locomotion_params' Go1 settings (8192 envs, batch 256 x 32
-minibatches x unroll 20, 4 updates per batch, networks 512-256-128), `run_evals=False`; brax reports
-`training/sps` per epoch excluding evaluation; the second epoch's value (after compilation) is used.
+minibatches x unroll 20, 4 updates per batch, networks 512-256-128), `run_evals=False`. Its throughput is
+measured from the env-step counter and `training/walltime` between the last two progress reports (after
+compilation). brax's own `training/sps` is kept beside it but overcounts: brax 0.14.2 multiplies each epoch's
+steps by `num_resets_per_eval` (10 here) although the epoch ran only its own steps (ppo/train.py,
+`training_epoch_with_timing`).
 brax 0.14.2 calls `jax.device_put_replicated`, removed in jax 0.10: restored from `jax._src.api` here, in the
 benchmark only.
 
@@ -74,7 +77,7 @@ def playground(num_timesteps: int, num_envs: int) -> dict:
     from mujoco_playground._src.wrapper import wrap_for_brax_training
 
     env = go1_joystick("rough_terrain")
-    sps: list[float] = []
+    reports: list[tuple[int, float, float]] = []  # (env steps, training walltime [s], brax's training/sps)
     t0 = time.perf_counter()
     ppo.train(
         environment=env,
@@ -89,8 +92,8 @@ def playground(num_timesteps: int, num_envs: int) -> dict:
         discounting=0.97,
         learning_rate=3e-4,
         entropy_cost=1e-2,
-        num_envs=8192,
-        batch_size=256,
+        num_envs=num_envs,
+        batch_size=num_envs // 32,  # 256 at 8192 envs: 32 minibatches of it cover every env once
         max_grad_norm=1.0,
         num_resets_per_eval=10,
         reward_scaling=1.0,
@@ -104,13 +107,16 @@ def playground(num_timesteps: int, num_envs: int) -> dict:
             policy_obs_key="state",
             value_obs_key="privileged_state",
         ),
-        progress_fn=lambda step, metrics: sps.append(float(metrics["training/sps"])),
+        progress_fn=lambda step, m: reports.append(
+            (int(step), float(m.get("training/walltime", 0.0)), float(m.get("training/sps", 0.0)))
+        ),
     )
+    (s0, w0, _), (s1, w1, brax_sps) = reports[-2], reports[-1]
     return {
         "system": "playground Go1JoystickRoughTerrain brax PPO (impl=jax)",
-        "num_envs": 8192,
-        "env_steps_per_s": round(sps[-1]),
-        "first_epoch_sps": round(sps[0]),
+        "num_envs": num_envs,
+        "env_steps_per_s": round((s1 - s0) / (w1 - w0)),
+        "brax_reported_sps": round(brax_sps),
         "total_s": round(time.perf_counter() - t0, 1),
     }
 
