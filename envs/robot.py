@@ -76,7 +76,7 @@ def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_
     # C MuJoCo's native convex collider (its default since 3.2) lets a foot sphere wedge into a stair riser's
     # steep height-field prism, held there by ~1 kN of contact force: the teacher climbed 0/12 stairs-up
     # episodes in C MuJoCo but 12/12 with libccd, as in MJX, whose collider is its own (benchmarks/RESULTS.md,
-    # "Sim-to-sim"). MJX ignores the flag.
+    # "C MuJoCo's convex collider"). MJX ignores the flag.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_NATIVECCD
     spec.add_hfield(
         name=TERRAIN,
