@@ -50,8 +50,8 @@ class PhysicsState:
 jax.tree_util.register_dataclass(PhysicsState, data_fields=["data", "reward"], meta_fields=[])
 
 
-def physics_step(env: envs.Go1Env, model: mjx.Model | None):
-    """One control step of physics only: PD targets from the action, `substeps` x mjx.step."""
+def physics_step(env: envs.Go1Env):
+    """One control step of physics only, `step(state, action, model)`: PD targets, `substeps` x mjx.step."""
     pose = jnp.asarray(env.default_pose)
 
     def step(s: PhysicsState, action: jax.Array, m: mjx.Model) -> PhysicsState:
@@ -59,9 +59,7 @@ def physics_step(env: envs.Go1Env, model: mjx.Model | None):
         d = jax.lax.fori_loop(0, env.cfg.substeps, lambda _, x: mjx.step(m, x), d)
         return PhysicsState(d, d.qpos[2])
 
-    if model is None:  # per-env models, carried with the data
-        return step
-    return lambda s, a: step(s, a, model)
+    return step
 
 
 def main() -> None:
@@ -84,13 +82,15 @@ def main() -> None:
     fresh_cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, bank_size=0))
     feet_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_contacts=False))
     variants = (("env, map bank", cfg), ("env, fresh map per reset", fresh_cfg), ("env, feet only", feet_cfg))
+    built = {}
     for label, c in variants:
-        env = envs.Go1Env(c)
+        env = built[label] = envs.Go1Env(c)
         state = jax.jit(jax.vmap(env.reset))(keys)
         record(label, *env_steps_per_second(jax.vmap(env.step), state, n, env.action_size, unroll=args.unroll))
 
-    env = envs.Go1Env(cfg)
-    batched = jax.vmap(physics_step(env, None))
+    env = built["env, map bank"]
+    step = physics_step(env)
+    batched = jax.vmap(step)
 
     def per_env(c: _Carry, a: jax.Array) -> _Carry:
         return _Carry(batched(c.state, a, c.models), c.models)
@@ -101,24 +101,21 @@ def main() -> None:
         models = jax.jit(jax.vmap(env._model))(state.info)
         carry = _Carry(PhysicsState(state.data, jnp.zeros(n)), models)
         record(label, *env_steps_per_second(per_env, carry, n, env.action_size, unroll=args.unroll))
-    state = flat
-    ps = PhysicsState(state.data, jnp.zeros(n))
-    shared = env.mjx_model.replace(hfield_data=state.info["hfield"][0])
+    ps = PhysicsState(flat.data, jnp.zeros(n))
+    shared = env.mjx_model.replace(hfield_data=flat.info["hfield"][0])
+    on = lambda m: jax.vmap(lambda s, a: step(s, a, m))  # noqa: E731  (one unbatched model for every env)
     record(
         "physics, one shared model",
-        *env_steps_per_second(jax.vmap(physics_step(env, shared)), ps, n, env.action_size, unroll=args.unroll),
+        *env_steps_per_second(on(shared), ps, n, env.action_size, unroll=args.unroll),
         ncon=int(env._data0._impl.contact.dist.shape[0]),
         nefc=int(env._data0._impl.efc_J.shape[0]),
     )
-    feet_env = envs.Go1Env(feet_cfg)
-    feet = feet_env.mjx_model.replace(hfield_data=state.info["hfield"][0])
+    feet = built["env, feet only"].mjx_model.replace(hfield_data=flat.info["hfield"][0])
     d0 = mjx.make_data(feet, impl="jax")
-    data = jax.vmap(lambda q: d0.replace(qpos=q))(state.data.qpos)
+    data = jax.vmap(lambda q: d0.replace(qpos=q))(flat.data.qpos)
     record(
         "physics, feet only",
-        *env_steps_per_second(
-            jax.vmap(physics_step(env, feet)), PhysicsState(data, jnp.zeros(n)), n, env.action_size, args.unroll
-        ),
+        *env_steps_per_second(on(feet), PhysicsState(data, jnp.zeros(n)), n, env.action_size, args.unroll),
         ncon=int(d0._impl.contact.dist.shape[0]),
         nefc=int(d0._impl.efc_J.shape[0]),
     )

@@ -7,8 +7,8 @@
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (at most STUDENT_SECONDS, default 300), bringing back the best iterate
 #                    (else the newest), summary.json and metrics.csv in $OUT/$NAME (default: student)
-# Everything that should come back is copied to $OUT (at most 8 files): the newest checkpoint's files,
-# metrics.csv and one log.
+# Everything that should come back is written or copied to $OUT: the newest checkpoint's files, metrics.csv,
+# benchmark JSON and one log per mode (log_<mode or NAME>.txt).
 set -uo pipefail
 mode=$1
 minutes=$2
