@@ -5,17 +5,19 @@ warm-up; the median of `repeats` timed calls is reported. The terrain type is da
 all types at one env count share one compilation. `--baseline` adds MuJoCo Playground's
 Go1JoystickRoughTerrain (impl="jax") in the same process, on the same device.
 
-`--no-regen` also times the env with terrain regeneration replaced by a constant map: the gap is the cost of
-giving every episode a fresh per-env map (a shared tiled map, legged_gym's design, costs at least this much).
+Maps come from the env's map bank (terrain.bank_size per type and level); benchmarks/env_profile.py times
+the fresh-map alternative and the physics alone.
 
 Usage:
-  python benchmarks/env_throughput.py --num-envs 1024 8192 16384 --baseline --no-regen   # GPU
+  python benchmarks/env_throughput.py --num-envs 1024 8192 16384 --baseline   # GPU
   python benchmarks/env_throughput.py --num-envs 16 64 --unroll 20                       # CPU
+  python benchmarks/env_throughput.py --num-envs 8192 --types --knee-contacts both --baseline   # contact cost
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import pathlib
 import sys
@@ -30,7 +32,6 @@ sys.path[:0] = [
 from _timing import env_steps_per_second  # noqa: E402
 
 import envs  # noqa: E402
-from envs import go1_env  # noqa: E402
 from envs.terrain import TERRAIN_NAMES  # noqa: E402
 
 
@@ -69,20 +70,24 @@ def main() -> None:
     parser.add_argument("--types", nargs="*", default=list(TERRAIN_NAMES), help="single types to time")
     parser.add_argument("--types-at", type=int, default=None, help="time single types only at this env count")
     parser.add_argument("--baseline", action="store_true", help="also time Playground Go1JoystickRoughTerrain")
-    parser.add_argument("--no-regen", action="store_true", help="also time with terrain regeneration removed")
+    parser.add_argument(
+        "--knee-contacts",
+        choices=["default", "on", "off", "both"],
+        default="default",
+        help="physics.knee_contacts of the timed env(s); 'both' times feet+knees and feet-only envs",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
 
-    env = envs.Go1Env(envs.rough())
+    base = envs.rough()
+    knees = {"default": [base.physics.knee_contacts], "on": [True], "off": [False], "both": [True, False]}
     types_at = args.types_at or max(args.num_envs)
     rows = []
-    for n in args.num_envs:
-        rows += time_env(env, n, args.unroll, args.types if n == types_at else [], "lbc-quadruped (per-env maps)")
-    if args.no_regen:
-        generate = go1_env.terrain_lib.generate
-        go1_env.terrain_lib.generate = lambda cfg, key, t, lv: jnp.zeros((cfg.cells, cfg.cells))
-        rows += time_env(envs.Go1Env(envs.rough()), types_at, args.unroll, [], "lbc-quadruped (no map regeneration)")
-        go1_env.terrain_lib.generate = generate
+    for knee in knees[args.knee_contacts]:
+        cfg = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_contacts=knee))
+        env, label = envs.Go1Env(cfg), f"lbc-quadruped ({'feet+knees' if knee else 'feet only'})"
+        for n in args.num_envs:
+            rows += time_env(env, n, args.unroll, args.types if n == types_at else [], label)
     if args.baseline:
         import playground_env_throughput
 

@@ -7,6 +7,8 @@
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (at most STUDENT_SECONDS, default 300), bringing back the best iterate
 #                    (else the newest), summary.json and metrics.csv in $OUT/$NAME (default: student)
+# KNEES=on|off|both sets the env benchmarks' physics.knee_contacts (default: the config's); TEACHER_FLAGS are
+# extra `train.py teacher` flags for bench/resume (e.g. --env.physics.no-knee-contacts).
 # Everything that should come back is written or copied to $OUT: the newest checkpoint's files, metrics.csv,
 # benchmark JSON and one log per mode (log_<mode or NAME>.txt).
 set -uo pipefail
@@ -36,7 +38,7 @@ if [ "$mode" = throughput ]; then
   # Playground's), PPO end to end (ours vs Playground's brax PPO), DAgger rollout+relabel vs raw stepping.
   # MINUTES is unused. PROFILE=1 adds benchmarks/env_profile.py.
   python3 benchmarks/env_throughput.py --num-envs 8192 --types-at 8192 --baseline --unroll 50 --types \
-    --out $OUT/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
+    --knee-contacts ${KNEES:-default} --out $OUT/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
   timeout 330 python3 benchmarks/teacher_throughput.py --updates 20 --baseline-steps ${BASELINE_STEPS:-30000000} \
     2>&1 | grep -v "Failed to import" | tee -a "$log"
   timeout 200 python3 benchmarks/dagger_throughput.py --teacher .carry/teacher --num-envs 4096 2>&1 \
@@ -48,7 +50,7 @@ fi
 if [ "$mode" = bench ]; then
   # TYPES (default: all) limits the single-type rows, e.g. TYPES="" times only the terrain mix.
   python3 benchmarks/env_throughput.py --num-envs 8192 --types-at 8192 --baseline --unroll 50 \
-    --types ${TYPES-flat rough slope rough_slope stairs_up stairs_down obstacles} \
+    --types ${TYPES-flat rough slope rough_slope stairs_up stairs_down obstacles} --knee-contacts ${KNEES:-default} \
     --out /tmp/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
   cp /tmp/env_throughput.json "$OUT/" 2>/dev/null
   flags=""
@@ -56,7 +58,7 @@ else
   mkdir -p $run && cp -r .carry/run/. $run/
   flags="--resume"
 fi
-python3 train.py teacher --run-dir $run --max-minutes "$minutes" --checkpoint-every 20 --log-every 5 $flags 2>&1 \
+python3 train.py teacher --run-dir $run --max-minutes "$minutes" --checkpoint-every 20 --log-every 5 $flags ${TEACHER_FLAGS:-} 2>&1 \
   | tr '\r' '\n' | grep -v "Failed to import" | awk 'NR % 20 == 0 || !/^teacher/' | tee -a "$log"
 latest=$(cat $run/LATEST)
 mkdir -p "$OUT/$latest"
