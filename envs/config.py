@@ -146,7 +146,8 @@ class EnvConfig:
     fall_tilt_cos: float = 0.3
     """Fall when the trunk's up axis has a world-z component below this (about 73 degrees of tilt)."""
     shank_fall_depth: float = 0.03
-    """Fall when a knee or shank point is this far below the terrain [m] (legs do not collide physically)."""
+    """Fall when a knee or shank point is this far below the terrain [m]: only the feet and (with
+    physics.knee_contacts) the knees collide physically."""
     height_scan_x: tuple[float, float, int] = (-0.8, 0.8, 17)
     """Height-scan grid along the base's heading: start, stop [m], count (legged_gym: 17 points)."""
     height_scan_y: tuple[float, float, int] = (-0.5, 0.5, 11)

@@ -58,8 +58,9 @@ class PhysicsConfig:
     """Nominal PD damping of every joint servo [N*m*s/rad]."""
     knee_contacts: bool = True
     """Knee bumper spheres collide with the terrain. Off, only the feet do (as in Playground's Go1): half the
-    contacts, but a knee meeting a step is then caught only by the geometric shank check (penalised, and a fall
-    past EnvConfig.shank_fall_depth). Changing it changes the physics: retrain the teacher."""
+    contacts and 1.3x the env-steps/s on an H100, but a knee meeting a step is then caught only by the geometric
+    shank check (penalised, and a fall past EnvConfig.shank_fall_depth). Changing it changes the physics: retrain
+    the teacher (checkpoints/feet_only has one; benchmarks/RESULTS.md compares the two)."""
 
 
 def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float) -> mujoco.MjModel:
