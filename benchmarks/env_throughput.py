@@ -9,9 +9,9 @@ Maps come from the env's map bank (terrain.bank_size per type and level); benchm
 the fresh-map alternative and the physics alone.
 
 Usage:
-  python benchmarks/env_throughput.py --num-envs 1024 8192 16384 --baseline   # GPU
-  python benchmarks/env_throughput.py --num-envs 16 64 --unroll 20                       # CPU
-  python benchmarks/env_throughput.py --num-envs 8192 --types --knee-contacts both --baseline   # contact cost
+  python benchmarks/env_throughput.py --num-envs 1024 8192 16384 --baseline                 # GPU
+  python benchmarks/env_throughput.py --num-envs 8192 --types --knee-contacts both --baseline  # GPU, contacts
+  python benchmarks/env_throughput.py --num-envs 16 64 --unroll 20                             # CPU
 """
 
 from __future__ import annotations
