@@ -6,7 +6,8 @@
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (at most STUDENT_SECONDS, default 300), bringing back the best iterate
-#                    (else the newest), summary.json and metrics.csv in $OUT/$NAME (default: student)
+#                    (else the newest), summary.json and metrics.csv in $OUT/$NAME (default: student);
+#                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
 # KNEES=on|off|both sets the env benchmarks' physics.knee_contacts (default: the config's); TEACHER_FLAGS are
 # extra `train.py teacher` flags for bench/resume (e.g. --env.physics.no-knee-contacts).
 # Everything that should come back is written or copied to $OUT: the newest checkpoint's files, metrics.csv,
@@ -24,7 +25,7 @@ if [ "$mode" = student ]; then
   srun=/tmp/${NAME:-student}
   timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher .carry/teacher --run-dir $srun --dagger.iterations "$minutes" \
     --dagger.mode "${MODE:-dagger}" \
-    --save-buffer-mb 0 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
+    --save-buffer-mb 0 ${STUDENT_FLAGS:-} 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
   best=$srun/best
   [ -d $best ] || best=$(ls -d $srun/iterate_* | tail -1)
   out=$OUT/${NAME:-student}

@@ -26,6 +26,9 @@ class StudentNetworkConfig:
     """Dilation of each causal conv layer, each followed by a stride-2 conv (Lee et al.'s TCN)."""
     head_from_teacher: bool = True
     """Initialise the policy head from the teacher's policy MLP (Lee et al. copy it)."""
+    freeze_head: bool = False
+    """Keep the head at the teacher's policy MLP and train only the encoder (RMA's second phase: the student
+    learns to estimate the latent, the teacher's controller acts on it); needs head_from_teacher."""
 
 
 @dataclass(frozen=True)
@@ -174,6 +177,11 @@ def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
         )
     _check(n.channels >= 1 and n.kernel >= 1, "network.channels", "channels and kernel must be >= 1")
     _check(all(x >= 1 for x in n.dilations), "network.dilations", f"must be >= 1, got {n.dilations}")
+    _check(
+        n.head_from_teacher or not n.freeze_head,
+        "network.freeze_head",
+        "freezes the head at the teacher's policy MLP, so it needs network.head_from_teacher (drop one of them)",
+    )
     _check(run.save_buffer_mb >= 0, "save_buffer_mb", f"must be >= 0, got {run.save_buffer_mb}")
     return run
 

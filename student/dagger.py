@@ -81,12 +81,19 @@ def check_teacher_matches_env(teacher: teacher_ckpt.Teacher, env_cfg: envs.EnvCo
         )
 
 
+def module_labels(weights: dict) -> dict:
+    """The student's weights with every leaf replaced by its module's name ("encoder" or "head")."""
+    return {"params": {name: jax.tree.map(lambda _, n=name: n, sub) for name, sub in weights["params"].items()}}
+
+
 def make_dagger(env: envs.Go1Env, teacher: teacher_ckpt.Teacher, run: StudentRun) -> DaggerFns:
     d, n = run.dagger, run.network
     h, proprio = n.history_len, env.obs_sizes["proprio"]
     net = networks.make_network(n, teacher.run.network, env.action_size)
     apply = networks.make_apply(net)
     optimizer = optax.chain(optax.clip_by_global_norm(d.max_grad_norm), optax.adam(d.learning_rate))
+    if n.freeze_head:  # the head keeps the teacher's weights; only the encoder learns (RMA's second phase)
+        optimizer = optax.multi_transform({"encoder": optimizer, "head": optax.set_to_zero()}, module_labels)
     reset, step = jax.vmap(env.reset), jax.vmap(env.step)
     n_hold = int(math.ceil(d.holdout_fraction * d.num_envs))
     n_train = d.num_envs - n_hold

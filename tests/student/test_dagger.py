@@ -141,6 +141,35 @@ def test_rollout_windows_are_the_histories_the_student_saw(dummy_teacher: pathli
         np.testing.assert_array_equal(np.asarray(got), np.asarray(hist))
 
 
+def test_frozen_head_keeps_the_teachers_policy_and_trains_the_encoder(dummy_teacher: pathlib.Path) -> None:
+    """network.freeze_head: fit moves the encoder only; the head stays bit-identical to the teacher's policy MLP."""
+    run = small_run(dummy_teacher, pathlib.Path("unused"))
+    run = validate(dataclasses.replace(run, network=dataclasses.replace(run.network, freeze_head=True)))
+    teacher = teacher_ckpt.load_teacher(dummy_teacher)
+    env = envs.Go1Env(teacher.run.env)
+    fns = dagger.make_dagger(env, teacher, run)
+    fs, _ = fns.init(jax.random.PRNGKey(0))
+    h, steps, p = run.network.history_len, run.dagger.rollout_length, env.obs_sizes["proprio"]
+    z_size = teacher.run.network.latent_size
+    k = jax.random.split(jax.random.PRNGKey(1), 3)
+    segs = buffer_lib.Segments(  # synthetic labels: the fit does not need the env
+        frames=jax.random.normal(k[0], (4, h - 1 + steps, p)),
+        episode_step=jnp.broadcast_to(jnp.arange(steps), (4, steps)),
+        action=jax.random.normal(k[1], (4, steps, env.action_size)),
+        latent=jax.random.normal(k[2], (4, steps, z_size)),
+    )
+    data = buffer_lib.add(buffer_lib.empty(8, h, steps, p, env.action_size, z_size), segs, k[0], True)
+    fitted, _ = jax.jit(fns.fit)(fs, data, jax.random.PRNGKey(2))
+    before, after = fs.params.network["params"], fitted.params.network["params"]
+    for a, b in zip(jax.tree.leaves(teacher.params.network["params"]["policy"]), jax.tree.leaves(after["head"])):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    pairs = zip(jax.tree.leaves(before["encoder"]), jax.tree.leaves(after["encoder"]))
+    assert all(not np.array_equal(a, b) for a, b in pairs)
+    unfrozen = dataclasses.replace(run, network=dataclasses.replace(run.network, head_from_teacher=False))
+    with pytest.raises(envs.ConfigError, match=r"network\.freeze_head"):
+        validate(unfrozen)
+
+
 def test_bc_mode_never_lets_the_student_drive() -> None:
     d = DaggerConfig(mode="bc", iterations=5)
     assert [beta(d, i) for i in range(1, 6)] == [1.0] * 5
