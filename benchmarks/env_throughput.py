@@ -11,6 +11,7 @@ the fresh-map alternative and the physics alone.
 Usage:
   python benchmarks/env_throughput.py --num-envs 1024 8192 16384 --baseline                 # GPU
   python benchmarks/env_throughput.py --num-envs 8192 --types --knee-contacts both --baseline  # GPU, contacts
+  python benchmarks/env_throughput.py --num-envs 8192 --types --timestep 0.005 0.01 --baseline # GPU, substeps
   python benchmarks/env_throughput.py --num-envs 16 64 --unroll 20                             # CPU
 """
 
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import json
 import pathlib
 import sys
@@ -76,6 +78,13 @@ def main() -> None:
         default="default",
         help="physics.knee_contacts of the timed env(s); 'both' times feet+knees and feet-only envs",
     )
+    parser.add_argument(
+        "--timestep",
+        type=float,
+        nargs="+",
+        default=None,
+        help="physics.timestep(s) of the timed env(s) [s] (default: the config's; 0.01 = 2 substeps per control step)",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
 
@@ -83,9 +92,11 @@ def main() -> None:
     knees = {"default": [base.physics.knee_contacts], "on": [True], "off": [False], "both": [True, False]}
     types_at = args.types_at or max(args.num_envs)
     rows = []
-    for knee in knees[args.knee_contacts]:
-        cfg = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_contacts=knee))
-        env, label = envs.Go1Env(cfg), f"lbc-quadruped ({'feet+knees' if knee else 'feet only'})"
+    for knee, ts in itertools.product(knees[args.knee_contacts], args.timestep or [base.physics.timestep]):
+        cfg = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_contacts=knee, timestep=ts))
+        envs.config.validate(cfg)
+        env = envs.Go1Env(cfg)
+        label = f"lbc-quadruped ({'feet+knees' if knee else 'feet only'}, {cfg.substeps} x {1e3 * ts:g} ms)"
         for n in args.num_envs:
             rows += time_env(env, n, args.unroll, args.types if n == types_at else [], label)
     if args.baseline:

@@ -5,7 +5,7 @@ type in MJX and compared with the C MuJoCo reference (float64, 1 ms, 100 iterati
 position error, and the highest point reached after the drop (a bounce shows up there). The default
 `PhysicsConfig` is the cheapest candidate that passes everywhere; tests/envs/test_physics.py keeps it passing.
 
-Usage: python benchmarks/physics_settings.py [--search]
+Usage: python benchmarks/physics_settings.py [--search] [--candidates 0.01,2,4 ...]
 """
 
 from __future__ import annotations
@@ -44,7 +44,18 @@ def search(cfg: envs.EnvConfig) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--search", action="store_true", help="check the reference cases only")
+    parser.add_argument(
+        "--candidates",
+        nargs="+",
+        default=None,
+        metavar="TS,IT,LS",
+        help="settings to test instead of the default list, e.g. 0.01,2,4 (timestep, iterations, ls_iterations)",
+    )
     args = parser.parse_args()
+    try:
+        candidates = [(float(ts), int(it), int(ls)) for ts, it, ls in (c.split(",") for c in args.candidates or [])]
+    except ValueError:
+        raise SystemExit(f"--candidates: expected TS,IT,LS triples such as 0.01,2,4, got {args.candidates}") from None
     base = envs.rough()
     if args.search:
         search(base)
@@ -57,7 +68,7 @@ def main() -> None:
         "| hard: max dz, dxy [mm] | pass |"
     )
     print("|---|---|---|---|---|---|")
-    for ts, it, ls in CANDIDATES:
+    for ts, it, ls in candidates or CANDIDATES:
         cfg = dataclasses.replace(
             base, physics=dataclasses.replace(base.physics, timestep=ts, iterations=it, ls_iterations=ls)
         )

@@ -45,9 +45,10 @@ class DaggerConfig:
     """Terrain levels of the rollouts: `uniform` keeps every env at a level drawn uniformly from all of them
     (curriculum off), so the student visits the hard terrain it is evaluated on; `curriculum` uses the
     teacher's (envs start at levels 0..max_init_level and move up as they succeed)."""
-    iterations: int = 15
-    """DAgger iterations N (the first is behaviour cloning when beta_1 = 1). 15 x 4096 envs x 100 steps = 6.1M
-    env steps, 4.9% of the shipped teacher's, ~2.5 min on one H100 (the shipped student's run)."""
+    iterations: int = 30
+    """DAgger iterations N (the first is behaviour cloning when beta_1 = 1). 30 x 4096 envs x 100 steps = 12.3M
+    env steps, 9.7% of the shipped teacher's, 3.2 min on one H100 (checkpoints/student); 15 stay within 5% of
+    the teacher's steps (6.1M, 2.5 min: checkpoints/student_5pct) and walk measurably worse."""
     beta_schedule: str = "indicator"
     """`indicator` (beta_1 = 1, then 0), `exponential` (p^(i-1)), `linear` (1 -> 0 over the run), `constant`."""
     beta_p: float = 0.5
