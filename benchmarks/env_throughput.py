@@ -94,8 +94,7 @@ def main() -> None:
     rows = []
     for knee, ts in itertools.product(knees[args.knee_contacts], args.timestep or [base.physics.timestep]):
         cfg = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_contacts=knee, timestep=ts))
-        envs.config.validate(cfg)
-        env = envs.Go1Env(cfg)
+        env = envs.Go1Env(cfg)  # validates cfg
         label = f"lbc-quadruped ({'feet+knees' if knee else 'feet only'}, {cfg.substeps} x {1e3 * ts:g} ms)"
         for n in args.num_envs:
             rows += time_env(env, n, args.unroll, args.types if n == types_at else [], label)

@@ -18,11 +18,9 @@ import json
 import pathlib
 import sys
 
-import jax
-import jax.numpy as jnp
-
 sys.path.insert(0, str(pathlib.Path(__file__).parents[1]))  # the repo root (no install needed)
 from student import checkpoint as student_ckpt  # noqa: E402
+from student import networks  # noqa: E402
 from teacher import checkpoint as teacher_ckpt  # noqa: E402
 
 
@@ -39,11 +37,7 @@ def main() -> None:
         raise SystemExit(f"head_swap: {e}") from None
     if teacher.run != student.teacher_run:
         raise SystemExit(f"head_swap: {args.teacher} is not the teacher {args.student} was distilled from")
-    weights = dict(student.params.network)
-    weights["params"] = {
-        **weights["params"],
-        "head": jax.tree.map(jnp.asarray, teacher.params.network["params"]["policy"]),
-    }
+    weights = networks.with_teacher_head(student.params.network, teacher.params)
     metrics = json.loads((pathlib.Path(args.student) / "metrics.json").read_text())
     metrics["head_swap"] = f"encoder of {args.student}, head of {args.teacher}"
     path = student_ckpt.save(

@@ -109,15 +109,21 @@ def make_network(cfg: StudentNetworkConfig, teacher_net: NetworkConfig, action_s
     return Student(cfg=cfg, teacher_net=teacher_net, action_size=action_size)
 
 
+def with_teacher_head(weights: dict, teacher: TeacherParams) -> dict:
+    """Student weights with the head replaced by the teacher's policy MLP (same shape by construction)."""
+    return {
+        **weights,
+        "params": {**weights["params"], "head": jax.tree.map(jnp.asarray, teacher.network["params"]["policy"])},
+    }
+
+
 def init_params(
     net: Student, key: jax.Array, proprio_size: int, teacher: TeacherParams, head_from_teacher: bool
 ) -> StudentParams:
     """Fresh encoder; the head copied from the teacher's policy MLP if asked; the teacher's proprio statistics."""
     weights = net.init(key, jnp.zeros((1, net.cfg.history_len, proprio_size)))
     if head_from_teacher:
-        params = dict(weights["params"])
-        params["head"] = jax.tree.map(jnp.asarray, teacher.network["params"]["policy"])
-        weights = {**weights, "params": params}
+        weights = with_teacher_head(weights, teacher)
     stats = teacher.normalizer
     return StudentParams(
         network=weights,
