@@ -23,9 +23,11 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 run=/tmp/run
 if [ "$mode" = student ]; then
   srun=/tmp/${NAME:-student}
+  t_start=$(date +%s.%N)
   timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher .carry/teacher --run-dir $srun --dagger.iterations "$minutes" \
     --dagger.mode "${MODE:-dagger}" \
     --save-buffer-mb 0 ${STUDENT_FLAGS:-} 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
+  echo "process wall-clock (python start to exit, incl. imports and the regret matrix): $(python3 -c "print(round($(date +%s.%N) - $t_start, 1))") s" | tee -a "$log"
   best=$srun/best
   [ -d $best ] || best=$(ls -d $srun/iterate_* | tail -1)
   out=$OUT/${NAME:-student}

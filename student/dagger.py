@@ -24,6 +24,7 @@ import pathlib
 import shutil
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -41,6 +42,8 @@ from student import checkpoint, networks, no_regret
 from student.config import StudentRun, beta, rollout_env_config, smoke, validate
 from teacher import checkpoint as teacher_ckpt
 from teacher.train import summarize_rollout
+
+LOSS_FRAMES = 16384  # frames (drawn with replacement) behind each on-policy and held-out loss
 
 
 @flax.struct.dataclass
@@ -239,6 +242,37 @@ def segment_buffer(segments: buffer_lib.Segments) -> buffer_lib.Buffer:
 # The impure loop
 
 
+def _compile_loop(fns, new_buffer, capacity, k_init, init, collect, fit, add, loss_on, task, on_frames):
+    """Compile every jitted function of the loop before it starts, all at once, one thread each; returns the
+    seconds it took. The two rollouts (collect and the task rollout) each compile their own env step, which
+    dominates start-up; XLA compiles in C++ without the GIL, so threads overlap them. Lowering with the
+    arguments' shapes (jax.eval_shape, nothing runs) fills each function's jit cache: the loop's first calls
+    then run at once."""
+    t = time.perf_counter()
+    key = jax.eval_shape(lambda: k_init)
+    fs, rs = jax.eval_shape(fns.init, k_init)
+    segments = jax.eval_shape(fns.collect, fs.params, rs, key, jax.ShapeDtypeStruct((), jnp.float32))[1]
+    train, hold = jax.eval_shape(fns.split, segments)
+    data, holdout = (
+        jax.eval_shape(lambda: new_buffer(capacity)),
+        jax.eval_shape(lambda: new_buffer(max(1, capacity // 4))),
+    )
+    jobs = [
+        (init, (k_init,)),
+        (collect, (fs.params, rs, key, jax.ShapeDtypeStruct((), jnp.float32))),
+        (fit, (fs, data, key)),
+        (task, (fs.params, key)),
+        (add, (data, train, key)),
+        (add, (holdout, hold, key)),
+        (loss_on, (fs.params, jax.eval_shape(segment_buffer, train), key, on_frames)),
+        (loss_on, (fs.params, holdout, key, LOSS_FRAMES)),
+    ]
+    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        for done in [pool.submit(lambda f=f, a=a: f.lower(*a).compile()) for f, a in jobs]:
+            done.result()
+    return time.perf_counter() - t
+
+
 def resolve(run: StudentRun) -> tuple[StudentRun, teacher_ckpt.Teacher]:
     """Apply --smoke, load the teacher (clear errors), validate against its env."""
     run = smoke(run) if run.smoke else run
@@ -251,6 +285,7 @@ def resolve(run: StudentRun) -> tuple[StudentRun, teacher_ckpt.Teacher]:
 
 def run(cfg: StudentRun) -> dict[str, Any]:
     """Distil a student; returns the run summary. NOT a pure function."""
+    t0 = time.perf_counter()  # wall-clock of the whole distillation: compiling, rollouts, fits, evaluations
     cfg, teacher = resolve(cfg)
     d = cfg.dagger
     env_cfg = teacher.run.env
@@ -263,27 +298,31 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     n_train = fns.n_train
     capacity = max(1, d.buffer_frames // d.rollout_length)
     new_buffer = lambda c: buffer_lib.empty(c, h, d.rollout_length, proprio, env.action_size, z_size)  # noqa: E731
+    init = jax.jit(fns.init)
     collect = jax.jit(fns.collect)
     fit = jax.jit(fns.fit)
     add = jax.jit(lambda b, s, k: buffer_lib.add(b, s, k, d.reservoir))
     loss_on = jax.jit(fns.dataset_loss, static_argnums=3)
     task = jax.jit(fns.task_rollout)
+    on_frames = min(LOSS_FRAMES, n_train * d.rollout_length)
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
-    fs, rs = jax.jit(fns.init)(k_init)
+    compile_s = _compile_loop(fns, new_buffer, capacity, k_init, init, collect, fit, add, loss_on, task, on_frames)
+    fs, rs = init(k_init)
     data, holdout = new_buffer(capacity), new_buffer(max(1, capacity // 4))
     eval_key = jax.random.PRNGKey(cfg.seed + 7919)  # the same held-out task rollout for every iterate
     rows: list[dict[str, Any]] = []
     regret_sets: list[buffer_lib.Buffer] = []
-    start, t0 = 1, time.perf_counter()
+    start = 1
     if cfg.resume:
         start, fs, rs, data, holdout, key, rows, regret_sets = _resume(cfg, run_dir, env, fs, rs, data, holdout)
 
     if start == 1:
         task0 = jax.device_get(task(fs.params, eval_key))
-        rows.append({"iteration": 0, "iterate": 1, **_floats(task0)})
+        rows.append({"iteration": 0, "iterate": 1, "time/compile_s": compile_s, **_floats(task0)})
         _save_iterate(run_dir, 1, cfg, teacher, fs.params, rows[-1])
+    clock_offset = rows[-1].get("wall_clock_s", 0.0)  # a resumed run's clock goes on from where it stopped
 
     from tqdm import tqdm
 
@@ -292,25 +331,32 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         key, k_roll, k_add, k_hold, k_fit, k_loss = jax.random.split(key, 6)
         b = beta(d, i)
         # COLLECT with pi_i (beta_i mixture), every state labelled by the teacher
-        rs, segments, roll = collect(fs.params, rs, k_roll, jnp.float32(b))
+        t_collect = time.perf_counter()
+        rs, segments, roll = jax.block_until_ready(collect(fs.params, rs, k_roll, jnp.float32(b)))
+        t_fit = time.perf_counter()
         train_segs, hold_segs = fns.split(segments)
         # SCORE pi_i on D_i before fitting: l_i(pi_i)
-        on_policy = loss_on(fs.params, segment_buffer(train_segs), k_loss, min(16384, n_train * d.rollout_length))
+        on_policy = loss_on(fs.params, segment_buffer(train_segs), k_loss, on_frames)
         # AGGREGATE
         data = add(data, train_segs, k_add)
         holdout = add(holdout, hold_segs, k_hold)
         regret_sets.append(segment_buffer(jax.tree.map(lambda x: x[: d.regret_segments], hold_segs)))
         # FIT pi_{i+1} on all of D
-        fs, fit_metrics = fit(fs, data, k_fit)
+        fs, fit_metrics = jax.block_until_ready(fit(fs, data, k_fit))
         # EVALUATE pi_{i+1}
-        held = loss_on(fs.params, holdout, k_loss, min(16384, int(holdout.size) * d.rollout_length))
-        task_metrics = task(fs.params, eval_key)
+        t_eval = time.perf_counter()
+        held = loss_on(fs.params, holdout, k_loss, LOSS_FRAMES)
+        task_metrics = jax.block_until_ready(task(fs.params, eval_key))
+        t_end = time.perf_counter()
         row = {
             "iteration": i,
             "iterate": i + 1,
             "beta": b,
             "env_steps": i * d.num_envs * d.rollout_length,
-            "wall_clock_s": time.perf_counter() - t0,
+            "wall_clock_s": clock_offset + t_end - t0,
+            "time/collect_s": t_fit - t_collect,
+            "time/fit_s": t_eval - t_fit,
+            "time/eval_s": t_end - t_eval,
             "loss/on_policy": on_policy,
             "loss/heldout": held,
             "buffer/segments": data.size,

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import hashlib
 import json
+import logging
 import os
 import pathlib
+import re
 import subprocess
 import sys
 
@@ -67,12 +70,44 @@ def small_run(teacher: pathlib.Path, run_dir: pathlib.Path, **dagger_kw: object)
 def distilled(dummy_teacher: pathlib.Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
     before = hashlib.sha256((dummy_teacher / "params.msgpack").read_bytes()).hexdigest()
     run_dir = tmp_path_factory.mktemp("student")
-    summary = dagger.run(small_run(dummy_teacher, run_dir))
+    compiles = _CompileLog()
+    logging.getLogger("jax").addHandler(compiles)
+    jax.config.update("jax_log_compiles", True)  # globally: the context manager's setting is per thread
+    try:
+        summary = dagger.run(small_run(dummy_teacher, run_dir))
+    finally:
+        jax.config.update("jax_log_compiles", False)
+        logging.getLogger("jax").removeHandler(compiles)
     with open(run_dir / "metrics.csv") as f:
         import csv
 
         rows = list(csv.DictReader(f))
-    return {"dir": run_dir, "summary": summary, "rows": rows, "teacher_hash": before}
+    return {"dir": run_dir, "summary": summary, "rows": rows, "teacher_hash": before, "compiled": compiles.names}
+
+
+class _CompileLog(logging.Handler):
+    """Counts jax's "Finished XLA compilation of jit(NAME)" log records by NAME."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.names: collections.Counter = collections.Counter()
+
+    def emit(self, record: logging.LogRecord) -> None:
+        match = re.match(r"Finished XLA compilation of jit\((\w+)\)", record.getMessage())
+        if match:
+            self.names[match.group(1)] += 1
+
+
+def test_the_loops_programs_compile_once_before_it_starts(distilled: dict) -> None:
+    # dagger._compile_loop compiles them up front (in parallel); a loop call that compiled again would mean the
+    # shapes given to the up-front compile differ from the loop's, and the start-up saving is lost.
+    for name in ("init", "collect", "fit", "task_rollout"):
+        assert distilled["compiled"][name] == 1, (name, distilled["compiled"])
+    rows = distilled["rows"]
+    assert float(rows[0]["time/compile_s"]) > 0
+    for r in rows[1:]:
+        parts = sum(float(r[k]) for k in ("time/collect_s", "time/fit_s", "time/eval_s"))
+        assert 0 < parts <= float(r["wall_clock_s"])
 
 
 def test_loss_falls_and_the_student_changes(distilled: dict) -> None:
