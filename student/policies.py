@@ -7,7 +7,7 @@ import json
 import pathlib
 
 import envs
-from envs import evaluation, observations
+from envs import configio, evaluation, observations
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 
@@ -33,7 +33,13 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
                 run_env, layout, policy_cls = loaded.run.env, loaded.layout, teacher_ckpt.TeacherEvalPolicy
         except (teacher_ckpt.CheckpointError, json.JSONDecodeError) as e:
             raise SystemExit(f"eval: {e}") from None
-        env_cfg = env_cfg or run_env
+        if env_cfg is None:
+            env_cfg, first = run_env, path
+        elif differ := configio.differences(env_cfg, run_env, ignore=("rewards", "curriculum")):
+            print(
+                f"eval: note: every policy runs in the env config of {first}; {path} was trained with other "
+                f"{', '.join(differ)} (evaluate it alone to see it in its own)"
+            )
         expected = {k: list(v) for k, v in observations.layout(env_cfg).items()}
         if layout != expected:
             raise SystemExit(

@@ -104,3 +104,23 @@ def test_eval_zero_policy_writes_reports(tmp_path: pathlib.Path) -> None:
     assert out.returncode == 0, out.stderr[-2000:]
     assert {p.name for p in tmp_path.iterdir()} >= {"suite.json", "suite.csv", "success.png", "sim2sim.csv"}
     assert "Sim-to-sim gap" in out.stdout
+
+
+def test_eval_names_what_differs_between_the_policies_env_configs(
+    tmp_path: pathlib.Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Policies are compared in the first one's env; a second trained in other physics is named, not hidden."""
+    import json
+    import shutil
+
+    from student.policies import policy_factories
+
+    other = tmp_path / "teacher_10ms"
+    shutil.copytree(ROOT / "checkpoints" / "teacher", other)
+    config = json.loads((other / "config.json").read_text())
+    config["run"]["env"]["physics"]["timestep"] = 0.01
+    (other / "config.json").write_text(json.dumps(config))
+    env_cfg, factories = policy_factories((str(ROOT / "checkpoints" / "teacher"), str(other)))
+    assert env_cfg.physics.timestep == 0.005 and len(factories) == 2
+    note = capsys.readouterr().out
+    assert "physics.timestep" in note and str(other) in note
