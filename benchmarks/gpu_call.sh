@@ -5,7 +5,7 @@
 #                    then train the teacher for MINUTES wall-clock minutes
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
-#                    .carry/teacher (at most STUDENT_SECONDS, default 300), bringing back the best iterate
+#                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back the best iterate
 #                    (else the newest), summary.json and metrics.csv in $OUT/$NAME (default: student);
 #                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
 # KNEES=on|off|both sets the env benchmarks' physics.knee_contacts (default: the config's); TEACHER_FLAGS are
@@ -24,7 +24,7 @@ run=/tmp/run
 if [ "$mode" = student ]; then
   srun=/tmp/${NAME:-student}
   t_start=$(date +%s.%N)
-  timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher .carry/teacher --run-dir $srun --dagger.iterations "$minutes" \
+  timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher ${TEACHER:-.carry/teacher} --run-dir $srun --dagger.iterations "$minutes" \
     --dagger.mode "${MODE:-dagger}" \
     --save-buffer-mb 0 ${STUDENT_FLAGS:-} 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
   echo "process wall-clock (python start to exit, incl. imports and the regret matrix): $(python3 -c "print(round($(date +%s.%N) - $t_start, 1))") s" | tee -a "$log"
