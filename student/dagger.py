@@ -245,7 +245,8 @@ def segment_buffer(segments: buffer_lib.Segments) -> buffer_lib.Buffer:
 def _compile_loop(fns, new_buffer, capacity, k_init, init, collect, fit, add, loss_on, task, on_frames):
     """Compile every jitted function of the loop before it starts, all at once, one thread each; returns the
     seconds it took. The two rollouts (collect and the task rollout) each compile their own env step, which
-    dominates start-up; XLA compiles in C++ without the GIL, so threads overlap them. Lowering with the
+    dominates start-up; XLA's compiler runs without the GIL, so threads overlap those parts (the 2-core CPU smoke
+    run starts 11.5 s sooner; on an H100 start-up stays ~60 s: see benchmarks/RESULTS.md). Lowering with the
     arguments' shapes (jax.eval_shape, nothing runs) fills each function's jit cache: the loop's first calls
     then run at once."""
     t = time.perf_counter()
