@@ -242,7 +242,7 @@ def segment_buffer(segments: buffer_lib.Segments) -> buffer_lib.Buffer:
 # The impure loop
 
 
-def _compile_loop(fns, new_buffer, capacity, k_init, init, collect, fit, add, loss_on, task, on_frames):
+def _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames):
     """Compile every jitted function of the loop before it starts, all at once, one thread each; returns the
     seconds it took. The two rollouts (collect and the task rollout) each compile their own env step, which
     dominates start-up; XLA's compiler runs without the GIL, so threads overlap those parts (the 2-core CPU smoke
@@ -250,17 +250,14 @@ def _compile_loop(fns, new_buffer, capacity, k_init, init, collect, fit, add, lo
     arguments' shapes (jax.eval_shape, nothing runs) fills each function's jit cache: the loop's first calls
     then run at once."""
     t = time.perf_counter()
-    key = jax.eval_shape(lambda: k_init)
+    key, beta_i = jax.eval_shape(lambda: k_init), jax.ShapeDtypeStruct((), jnp.float32)
     fs, rs = jax.eval_shape(fns.init, k_init)
-    segments = jax.eval_shape(fns.collect, fs.params, rs, key, jax.ShapeDtypeStruct((), jnp.float32))[1]
+    segments = jax.eval_shape(fns.collect, fs.params, rs, key, beta_i)[1]
     train, hold = jax.eval_shape(fns.split, segments)
-    data, holdout = (
-        jax.eval_shape(lambda: new_buffer(capacity)),
-        jax.eval_shape(lambda: new_buffer(max(1, capacity // 4))),
-    )
+    data, holdout = jax.eval_shape(new_buffers)
     jobs = [
         (init, (k_init,)),
-        (collect, (fs.params, rs, key, jax.ShapeDtypeStruct((), jnp.float32))),
+        (collect, (fs.params, rs, key, beta_i)),
         (fit, (fs, data, key)),
         (task, (fs.params, key)),
         (add, (data, train, key)),
@@ -298,7 +295,12 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     h, proprio, z_size = cfg.network.history_len, env.obs_sizes["proprio"], teacher.run.network.latent_size
     n_train = fns.n_train
     capacity = max(1, d.buffer_frames // d.rollout_length)
-    new_buffer = lambda c: buffer_lib.empty(c, h, d.rollout_length, proprio, env.action_size, z_size)  # noqa: E731
+
+    def new_buffers() -> tuple[buffer_lib.Buffer, buffer_lib.Buffer]:
+        """The empty aggregation buffer D and the held-out one (a quarter of D's capacity)."""
+        new = lambda c: buffer_lib.empty(c, h, d.rollout_length, proprio, env.action_size, z_size)  # noqa: E731
+        return new(capacity), new(max(1, capacity // 4))
+
     init = jax.jit(fns.init)
     collect = jax.jit(fns.collect)
     fit = jax.jit(fns.fit)
@@ -309,9 +311,9 @@ def run(cfg: StudentRun) -> dict[str, Any]:
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
-    compile_s = _compile_loop(fns, new_buffer, capacity, k_init, init, collect, fit, add, loss_on, task, on_frames)
+    compile_s = _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames)
     fs, rs = init(k_init)
-    data, holdout = new_buffer(capacity), new_buffer(max(1, capacity // 4))
+    data, holdout = new_buffers()
     eval_key = jax.random.PRNGKey(cfg.seed + 7919)  # the same held-out task rollout for every iterate
     rows: list[dict[str, Any]] = []
     regret_sets: list[buffer_lib.Buffer] = []
