@@ -45,10 +45,9 @@ class DaggerConfig:
     """Terrain levels of the rollouts: `uniform` keeps every env at a level drawn uniformly from all of them
     (curriculum off), so the student visits the hard terrain it is evaluated on; `curriculum` uses the
     teacher's (envs start at levels 0..max_init_level and move up as they succeed)."""
-    iterations: int = 30
-    """DAgger iterations N (the first is behaviour cloning when beta_1 = 1). 30 x 4096 envs x 100 steps = 12.3M
-    env steps, 9.7% of the shipped teacher's, 3.2 min on one H100 (checkpoints/student); 15 stay within 5% of
-    the teacher's steps (6.1M, 2.5 min: checkpoints/student_5pct) and walk measurably worse."""
+    iterations: int = 15
+    """DAgger iterations N (the first is behaviour cloning when beta_1 = 1). 15 x 4096 envs x 100 steps = 6.1M
+    env steps, 4.9% of the shipped teacher's, 2.3 min on one H100 with compiling (checkpoints/student)."""
     beta_schedule: str = "indicator"
     """`indicator` (beta_1 = 1, then 0), `exponential` (p^(i-1)), `linear` (1 -> 0 over the run), `constant`."""
     beta_p: float = 0.5
@@ -62,8 +61,10 @@ class DaggerConfig:
     False keeps the newest."""
     holdout_fraction: float = 0.05
     """Share of each iteration's envs (rounded up, at least one) whose frames are held out, never trained on."""
-    num_epochs: float = 4.0
-    """SGD steps per iteration = num_epochs * (frames of one iteration) / minibatch_size, sampled from all of D."""
+    num_epochs: float = 16.0
+    """SGD steps per iteration = num_epochs * (frames of one iteration) / minibatch_size, sampled from all of D.
+    The student underfits (training loss = held-out loss): 16 instead of 4 took the 6.1M-step student from 84.6%
+    to 95.1% of the teacher's full-suite success (benchmarks/RESULTS.md, seventh session)."""
     minibatch_size: int = 8192
     """Frames per SGD step."""
     learning_rate: float = 5e-4
@@ -78,6 +79,11 @@ class DaggerConfig:
     """Envs of the held-out task rollout that scores every iterate (student alone, deterministic)."""
     eval_steps: int = 500
     """Steps of that rollout (10 s)."""
+    score_batch: int = 8
+    """Iterates scored together by one held-out task rollout, vmapped over their parameters (the same initial
+    states and maps for each, so the scores are those of one rollout per iterate). An H100 steps 8 x 512 envs
+    in 6 s where one 512-env rollout takes 2 s; a CPU gains nothing, so 1 is the CPU's best. Scores arrive
+    every score_batch iterates (and at the end of the run)."""
     regret_segments: int = 64
     """Held-out segments kept per iteration to fill the loss matrix L[i, j] (iterate j on D_i)."""
 
@@ -148,7 +154,8 @@ def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
     _check(d.levels in LEVELS, "dagger.levels", f"must be one of {LEVELS}, got {d.levels!r}")
     _check(d.beta_schedule in BETA_SCHEDULES, "dagger.beta_schedule", f"must be one of {BETA_SCHEDULES}")
     _check(0.0 <= d.beta_p <= 1.0, "dagger.beta_p", f"beta must be in [0, 1] (e.g. 0.5), got {d.beta_p}")
-    for name in ("num_envs", "rollout_length", "iterations", "minibatch_size", "eval_envs", "eval_steps"):
+    positive = ("num_envs", "rollout_length", "iterations", "minibatch_size", "eval_envs", "eval_steps", "score_batch")
+    for name in positive:
         value = getattr(d, name)
         _check(value >= 1, f"dagger.{name}", f"must be a positive integer, got {value}")
     _check(d.num_epochs > 0, "dagger.num_epochs", f"must be > 0 (e.g. 4), got {d.num_epochs}")

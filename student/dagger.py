@@ -8,8 +8,8 @@
         D <- D U D_i (device-resident frames; reservoir beyond capacity)                               AGGREGATE
         pi_{i+1} <- fit on all of D: ||a_s - a_t||^2 + lambda ||z_hat - z||^2 (+ eta ||theta - theta_i||^2)  FIT
         score pi_{i+1} on held-out frames and on a held-out task rollout (student alone)                EVALUATE
-    best of pi_1..pi_{N+1} by the task rollout -> best/; pi_{N+1} -> final/; the loss matrix L[i, j] of iterate
-    j on D_i -> the empirical regret curve (student/no_regret.py).
+    best of pi_1..pi_{N+1} by the task rollout (score_batch iterates per vmapped rollout) -> best/; pi_{N+1} ->
+    final/; the loss matrix L[i, j] of iterate j on D_i -> the empirical regret curve (student/no_regret.py).
 
 `make_dagger(env, teacher, run)` returns the pure, jittable pieces (collect, fit, dataset loss, task rollout);
 `run(cfg)` is the only impure function (logging, checkpoints, the iteration loop).
@@ -44,6 +44,9 @@ from teacher import checkpoint as teacher_ckpt
 from teacher.train import summarize_rollout
 
 LOSS_FRAMES = 16384  # frames (drawn with replacement) behind each on-policy and held-out loss
+SCORE = "task/reward_per_step"  # metrics of the held-out task rollout that pick the best iterate ...
+FALLS = "task/falls_per_minute"  # ... (falls per env-minute of the rollout)
+REWARD_TOLERANCE = 0.02  # ... see best_iterate
 
 
 @flax.struct.dataclass
@@ -219,7 +222,10 @@ def make_dagger(env: envs.Go1Env, teacher: teacher_ckpt.Teacher, run: StudentRun
 
         _, (reward, done, metrics) = jax.lax.scan(body, rs, None, d.eval_steps)
         summary = summarize_rollout(metrics, done, reward)
-        return {f"task/{k.split('/')[-1]}": v for k, v in summary.items() if not k.startswith("reward/")}
+        out = {f"task/{k.split('/')[-1]}": v for k, v in summary.items() if not k.startswith("reward/")}
+        minutes = d.eval_envs * d.eval_steps * env.cfg.ctrl_dt / 60.0
+        out[FALLS] = jnp.sum(metrics["episode/fell"] * done) / minutes
+        return out
 
     return DaggerFns(
         init=init,
@@ -242,7 +248,7 @@ def segment_buffer(segments: buffer_lib.Segments) -> buffer_lib.Buffer:
 # The impure loop
 
 
-def _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames):
+def _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames, score_batch):
     """Compile every jitted function of the loop before it starts, all at once, one thread each; returns the
     seconds it took. The two rollouts (collect and the task rollout) each compile their own env step, which
     dominates start-up; XLA's compiler runs without the GIL, so threads overlap those parts (the 2-core CPU smoke
@@ -252,6 +258,7 @@ def _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, ta
     t = time.perf_counter()
     key, beta_i = jax.eval_shape(lambda: k_init), jax.ShapeDtypeStruct((), jnp.float32)
     fs, rs = jax.eval_shape(fns.init, k_init)
+    stacked = jax.eval_shape(lambda p: stack([p] * score_batch), fs.params)
     segments = jax.eval_shape(fns.collect, fs.params, rs, key, beta_i)[1]
     train, hold = jax.eval_shape(fns.split, segments)
     data, holdout = jax.eval_shape(new_buffers)
@@ -259,7 +266,7 @@ def _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, ta
         (init, (k_init,)),
         (collect, (fs.params, rs, key, beta_i)),
         (fit, (fs, data, key)),
-        (task, (fs.params, key)),
+        (task, (stacked, key)),
         (add, (data, train, key)),
         (add, (holdout, hold, key)),
         (loss_on, (fs.params, jax.eval_shape(segment_buffer, train), key, on_frames)),
@@ -269,6 +276,11 @@ def _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, ta
         for done in [pool.submit(lambda f=f, a=a: f.lower(*a).compile()) for f, a in jobs]:
             done.result()
     return time.perf_counter() - t
+
+
+def stack(params: list[networks.StudentParams]) -> networks.StudentParams:
+    """Parameters of several iterates stacked on a leading axis (for the vmapped task rollout)."""
+    return jax.tree.map(lambda *x: jnp.stack(x), *params)
 
 
 def resolve(run: StudentRun) -> tuple[StudentRun, teacher_ckpt.Teacher]:
@@ -306,25 +318,45 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     fit = jax.jit(fns.fit)
     add = jax.jit(lambda b, s, k: buffer_lib.add(b, s, k, d.reservoir))
     loss_on = jax.jit(fns.dataset_loss, static_argnums=3)
-    task = jax.jit(fns.task_rollout)
+    # Every iterate is scored, score_batch of them in one rollout: their envs step side by side (a GPU runs
+    # 8 x 512 envs in far less than 8 times the time of 512; the rollout is 64% of an iteration unbatched).
+    task = jax.jit(jax.vmap(fns.task_rollout, in_axes=(0, None)))
     on_frames = min(LOSS_FRAMES, n_train * d.rollout_length)
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
-    compile_s = _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames)
+    compile_s = _compile_loop(
+        fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames, d.score_batch
+    )
     fs, rs = init(k_init)
     data, holdout = new_buffers()
     eval_key = jax.random.PRNGKey(cfg.seed + 7919)  # the same held-out task rollout for every iterate
     rows: list[dict[str, Any]] = []
     regret_sets: list[buffer_lib.Buffer] = []
+    pending: list[tuple[int, networks.StudentParams]] = []  # (row index, params) of iterates not yet scored
     start = 1
     if cfg.resume:
         start, fs, rs, data, holdout, key, rows, regret_sets = _resume(cfg, run_dir, env, fs, rs, data, holdout)
+        pending = [(r, _load_iterate_params(run_dir, rows[r])) for r in range(len(rows)) if SCORE not in rows[r]]
+
+    def score_pending() -> None:
+        """The held-out task rollout of every pending iterate, score_batch at a time (the last batch padded
+        with copies of its last iterate)."""
+        while pending:
+            batch, pending[:] = pending[: d.score_batch], pending[d.score_batch :]
+            params = [p for _, p in batch]
+            params += params[-1:] * (d.score_batch - len(params))
+            metrics = jax.device_get(task(stack(params), eval_key))
+            for b, (r, _) in enumerate(batch):
+                rows[r].update(_floats({k: v[b] for k, v in metrics.items()}))
+                j = int(rows[r]["iterate"])
+                if _iterate_dir(run_dir, j).is_dir():  # (else it is this iteration's, saved with its score after)
+                    _save_iterate(run_dir, j, cfg, teacher, None, rows[r])
 
     if start == 1:
-        task0 = jax.device_get(task(fs.params, eval_key))
-        rows.append({"iteration": 0, "iterate": 1, "time/compile_s": compile_s, **_floats(task0)})
+        rows.append({"iteration": 0, "iterate": 1, "time/compile_s": compile_s})
         _save_iterate(run_dir, 1, cfg, teacher, fs.params, rows[-1])
+        pending.append((0, fs.params))
     clock_offset = rows[-1].get("wall_clock_s", 0.0)  # a resumed run's clock goes on from where it stopped
 
     from tqdm import tqdm
@@ -349,7 +381,11 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         # EVALUATE pi_{i+1}
         t_eval = time.perf_counter()
         held = loss_on(fs.params, holdout, k_loss, LOSS_FRAMES)
-        task_metrics = jax.block_until_ready(task(fs.params, eval_key))
+        pending.append((len(rows), fs.params))
+        scored = len(pending) >= d.score_batch or i == d.iterations
+        rows.append({"iterate": i + 1})  # this iterate's row, for scoring to fill in
+        if scored:
+            score_pending()
         t_end = time.perf_counter()
         row = {
             "iteration": i,
@@ -366,9 +402,8 @@ def run(cfg: StudentRun) -> dict[str, Any]:
             "buffer/seen": data.seen,
             **fit_metrics,
             **roll,
-            **task_metrics,
         }
-        row = _floats(jax.device_get(row))
+        row = {**_floats(jax.device_get(row)), **rows[-1]}
         finite = all(math.isfinite(v) for k, v in row.items() if k.startswith("loss")) and bool(
             jax.device_get(jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(fs.params)])))
         )
@@ -377,7 +412,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
                 f"NaN or inf in the loss or parameters at iteration {i}; stopped without saving iterate {i + 1}. "
                 f"The last good iterate is {_iterate_dir(run_dir, i)} (rerun with --resume to continue from it)"
             )
-        rows.append(row)
+        rows[-1] = row
         try:
             _save_iterate(run_dir, i + 1, cfg, teacher, fs.params, row)
             _save_resume(run_dir, i, cfg, fs, rs, data, holdout, key, rows, regret_sets, env)
@@ -387,12 +422,17 @@ def run(cfg: StudentRun) -> dict[str, Any]:
                 f"state are intact. Free space or fix permissions, then rerun with --resume"
             ) from None
         _write_csv(run_dir / "metrics.csv", rows)
+        last_scored = next((r for r in reversed(rows) if SCORE in r), {})
         bar.set_postfix(
             loss=f"{row['loss/train']:.4f}",
             held=f"{row['loss/heldout']:.4f}",
-            ret=f"{row.get('task/reward_per_step', float('nan')):.4f}",
+            ret=f"{last_scored.get(SCORE, float('nan')):.4f}",
+            falls=f"{last_scored.get(FALLS, float('nan')):.3f}",
         )
     bar.close()
+    if pending:  # a resumed run with no iteration left to run
+        score_pending()
+        _write_csv(run_dir / "metrics.csv", rows)
     return _finish(run_dir, cfg, teacher, env, fns, rows, regret_sets, loss_on)
 
 
@@ -405,9 +445,16 @@ def _iterate_dir(run_dir: pathlib.Path, j: int) -> pathlib.Path:
 
 
 def _save_iterate(run_dir, j, cfg, teacher, params, metrics) -> None:
+    """Write iterate j (params None: only rewrite its metrics.json, once its score is in)."""
     path = _iterate_dir(run_dir, j)
-    if not path.exists():
+    if params is None:
+        teacher_ckpt.atomic_write(path / "metrics.json", json.dumps(metrics, indent=1, default=float).encode())
+    elif not path.exists():
         checkpoint.save(path, cfg, teacher.run, params, metrics)
+
+
+def _load_iterate_params(run_dir: pathlib.Path, row: dict[str, Any]) -> networks.StudentParams:
+    return checkpoint.load_student(_iterate_dir(run_dir, int(row["iterate"]))).params
 
 
 def _write_csv(path: pathlib.Path, rows: list[dict[str, Any]]) -> None:
@@ -464,12 +511,12 @@ def _resume(cfg, run_dir, env, fs, rs, data, holdout):
     differ = [
         k
         for k in configio.differences(saved_cfg, cfg, ignore=("resume", "run_dir", "save_buffer_mb"))
-        if k != "dagger.iterations"
-    ]  # a run may be extended
+        if k not in ("dagger.iterations", "dagger.score_batch")
+    ]  # a run may be extended, and scoring batched differently
     if differ:
         raise SystemExit(
             f"--resume: {', '.join(differ)} differ from the config saved in {run_dir}; resume with the "
-            "same values (only --dagger.iterations, the directory and save_buffer_mb may change)"
+            "same values (only --dagger.iterations, --dagger.score-batch, the directory and save_buffer_mb may change)"
         )
     n_iter = meta["iteration"]
     template = _resume_payload(fs, rs, data, holdout, jax.random.PRNGKey(0), env, meta["buffer_saved"])
@@ -493,12 +540,25 @@ def _resume(cfg, run_dir, env, fs, rs, data, holdout):
     return n_iter + 1, fs, rs, data, holdout, payload["key"], meta["rows"], regret
 
 
+def best_iterate(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The row of the iterate with the fewest falls per minute on the held-out task rollout among those whose
+    reward per step is within REWARD_TOLERANCE (relative) of the best one's; ties go to the higher reward.
+
+    Why falls first: the evaluation suite's success is "did not fall and covered >= 80% of the commanded
+    distance", and most failed episodes are falls. After the first few iterations every iterate's reward per
+    step lies within ~2% of the others' (0.0245-0.0250 in the H100 runs of benchmarks/RESULTS.md), so picking
+    its maximum picks noise; the falls separate them. The reward gate keeps a student that stands still (no
+    falls, no tracking reward) from winning."""
+    top = max(r[SCORE] for r in rows)
+    gate = top - REWARD_TOLERANCE * abs(top)
+    eligible = [r for r in rows if r[SCORE] >= gate]
+    return min(eligible, key=lambda r: (r.get(FALLS, math.inf), -r[SCORE]))
+
+
 def _finish(run_dir, cfg, teacher, env, fns, rows, regret_sets, loss_on) -> dict[str, Any]:
     """Best iterate, final iterate, the loss matrix and its regret curve, the summary."""
-    iterates = [r for r in rows]  # row k scores iterate k + 1 (row 0: the initial student)
-    score = "task/reward_per_step"
-    best = max(iterates, key=lambda r: r.get(score, -math.inf))
-    for name, j in (("best", int(best["iterate"])), ("final", int(iterates[-1]["iterate"]))):
+    best = best_iterate(rows)  # row k scores iterate k + 1 (row 0: the initial student)
+    for name, j in (("best", int(best["iterate"])), ("final", int(rows[-1]["iterate"]))):
         dest = run_dir / name
         tmp = run_dir / f".{name}.tmp"
         shutil.rmtree(tmp, ignore_errors=True)
@@ -514,7 +574,7 @@ def _finish(run_dir, cfg, teacher, env, fns, rows, regret_sets, loss_on) -> dict
     summary = {
         "mode": cfg.dagger.mode,
         "best_iterate": int(best["iterate"]),
-        "best_score": best.get(score),
+        "best_score": {SCORE: best[SCORE], FALLS: best.get(FALLS)},
         "env_steps": rows[-1].get("env_steps", 0),
         "wall_clock_s": rows[-1].get("wall_clock_s", 0.0),
         "teacher_env_steps": _teacher_steps(cfg.teacher),
@@ -546,8 +606,11 @@ def _plot(run_dir: pathlib.Path, rows: list[dict[str, Any]], matrix: np.ndarray,
         axes[0].plot(it, [r[k] for r in rows[1:]], marker="o", label=k.split("/")[1])
     axes[0].set(xlabel="iteration", ylabel="imitation loss", yscale="log", title="losses")
     axes[0].legend()
-    axes[1].plot([r["iterate"] for r in rows], [r.get("task/reward_per_step", np.nan) for r in rows], marker="o")
-    axes[1].set(xlabel="iterate", ylabel="reward per step", title="held-out task rollout")
+    axes[1].plot([r["iterate"] for r in rows], [r.get(SCORE, np.nan) for r in rows], marker="o")
+    axes[1].set(xlabel="iterate", ylabel="reward per step", title="held-out task rollout (line: falls)")
+    falls = axes[1].twinx()
+    falls.plot([r["iterate"] for r in rows], [r.get(FALLS, np.nan) for r in rows], color="tab:red")
+    falls.set_ylabel("falls per env-minute")
     if regret:
         t = np.arange(1, len(regret["average_regret"]) + 1)
         axes[2].plot(t, regret["average_regret"], marker="o", label="average regret")

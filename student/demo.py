@@ -48,6 +48,7 @@ def run(
         minibatch_size=512,
         eval_envs=num_envs,
         eval_steps=200,
+        score_batch=1,  # a CPU steps a batch of iterates no faster than one at a time
         regret_segments=2,
         holdout_fraction=0.125,
     )

@@ -5,6 +5,7 @@ Each case runs the real CLI or API and checks the message and the files on disk.
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import hashlib
 import json
@@ -287,22 +288,29 @@ def test_student_resume_gives_the_uninterrupted_parameters(
 
     teacher = str(teacher_run_dir / "checkpoint_000002")
     base = StudentRun(teacher=teacher, smoke=True)
-    dagger.run(
-        dataclasses.replace(
-            base, run_dir=str(tmp_path / "straight"), dagger=dataclasses.replace(base.dagger, iterations=3)
-        )
-    )
-    dagger.run(
-        dataclasses.replace(
-            base, run_dir=str(tmp_path / "resumed"), dagger=dataclasses.replace(base.dagger, iterations=2)
-        )
-    )
-    dagger.run(
-        dataclasses.replace(
-            base, run_dir=str(tmp_path / "resumed"), resume=True, dagger=dataclasses.replace(base.dagger, iterations=3)
-        )
-    )
+
+    def run(name: str, iterations: int, score_batch: int, resume: bool = False) -> None:
+        d = dataclasses.replace(base.dagger, iterations=iterations, score_batch=score_batch)
+        dagger.run(dataclasses.replace(base, run_dir=str(tmp_path / name), dagger=d, resume=resume))
+
+    run("straight", 3, score_batch=1)
+    run("resumed", 2, score_batch=2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
+    # As if the run had been killed before iterate 3 was scored: resume must score it from its saved params.
+    meta_path = tmp_path / "resumed" / "resume.json"
+    meta = json.loads(meta_path.read_text())
+    meta["rows"][-1] = {k: v for k, v in meta["rows"][-1].items() if not k.startswith("task/")}
+    meta_path.write_text(json.dumps(meta))
+    run("resumed", 3, score_batch=2, resume=True)  # iterates 3 and 4 in one rollout
     a = student_ckpt.load_student(tmp_path / "straight" / "final").params
     b = student_ckpt.load_student(tmp_path / "resumed" / "final").params
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+    # Batched scoring gives each iterate the score of its own rollout, the one unbatched scoring gives it.
+    for name in ("straight", "resumed"):
+        rows = list(csv.DictReader((tmp_path / name / "metrics.csv").read_text().splitlines()))
+        scores = [float(r["task/reward_per_step"]) for r in rows]
+        saved = [json.loads((tmp_path / name / f"iterate_{j:03d}" / "metrics.json").read_text()) for j in (1, 2, 3, 4)]
+        assert scores == [m["task/reward_per_step"] for m in saved]  # the iterates' metrics.json have them too
+        if name == "straight":
+            straight = scores
+    np.testing.assert_allclose(scores, straight, rtol=1e-4, atol=1e-6)

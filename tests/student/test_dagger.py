@@ -137,10 +137,24 @@ def test_teacher_action_fraction_follows_beta(distilled: dict) -> None:
     assert fractions[0] == 1.0
 
 
+def test_best_iterate_has_the_fewest_falls_among_those_with_nearly_the_best_reward() -> None:
+    rows = [
+        {"iterate": 1, "task/reward_per_step": 0.0010, "task/falls_per_minute": 0.0},  # stands still: gated out
+        {"iterate": 2, "task/reward_per_step": 0.0250, "task/falls_per_minute": 1.5},  # the best reward
+        {"iterate": 3, "task/reward_per_step": 0.0246, "task/falls_per_minute": 1.1},  # within 2%, fewest falls
+        {"iterate": 4, "task/reward_per_step": 0.0248, "task/falls_per_minute": 1.1},  # same falls, more reward
+        {"iterate": 5, "task/reward_per_step": 0.0240, "task/falls_per_minute": 0.5},  # 4% below the best
+    ]
+    assert dagger.best_iterate(rows)["iterate"] == 4
+    assert dagger.best_iterate(rows[:3])["iterate"] == 3
+    assert dagger.best_iterate(rows[:2])["iterate"] == 2
+
+
 def test_best_iterate_is_the_best_scored_one(distilled: dict) -> None:
     rows = distilled["rows"]
-    scores = {int(float(r["iterate"])): float(r["task/reward_per_step"]) for r in rows}
-    best = max(scores, key=scores.get)
+    floats = [{k: float(v) for k, v in r.items() if k.startswith("task/") or k == "iterate"} for r in rows]
+    best = int(dagger.best_iterate(floats)["iterate"])
+    assert all(r["task/falls_per_minute"] >= 0 for r in floats)
     assert distilled["summary"]["best_iterate"] == best
     best_params = (distilled["dir"] / "best" / "params.msgpack").read_bytes()
     assert best_params == (distilled["dir"] / f"iterate_{best:03d}" / "params.msgpack").read_bytes()
