@@ -5,8 +5,9 @@
 #                    then train the teacher for MINUTES wall-clock minutes
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
-#                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back the best iterate
-#                    (else the newest), summary.json and metrics.csv in $OUT/$NAME (default: student);
+#                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
+#                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
+#                    and metrics.csv (one file per run: a call brings back at most 8 files);
 #                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
 # KNEES=on|off|both sets the env benchmarks' physics.knee_contacts (default: the config's); TEACHER_FLAGS are
 # extra `train.py teacher` flags for bench/resume (e.g. --env.physics.no-knee-contacts).
@@ -28,12 +29,9 @@ if [ "$mode" = student ]; then
     --dagger.mode "${MODE:-dagger}" \
     --save-buffer-mb 0 ${STUDENT_FLAGS:-} 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
   echo "process wall-clock (python start to exit, incl. imports and the regret matrix): $(python3 -c "print(round($(date +%s.%N) - $t_start, 1))") s" | tee -a "$log"
-  best=$srun/best
-  [ -d $best ] || best=$(ls -d $srun/iterate_* | tail -1)
-  out=$OUT/${NAME:-student}
-  mkdir -p "$out" && cp $best/* "$out/"
-  cp $srun/summary.json $srun/metrics.csv "$out/" 2>/dev/null
-  ls -la "$out" | tee -a "$log"
+  [ -d $srun/best ] || cp -r "$(ls -d $srun/iterate_* | tail -1)" $srun/best
+  (cd $srun && tar cf "$OUT/${NAME:-student}.tar" best $(ls -d final summary.json metrics.csv 2>/dev/null))
+  tar tvf "$OUT/${NAME:-student}.tar" | tee -a "$log"
   exit 0
 fi
 if [ "$mode" = throughput ]; then
