@@ -69,11 +69,15 @@ def read_config(path: pathlib.Path) -> tuple[StudentRun, TeacherRun, str, dict[s
 
 
 def template(run: StudentRun, teacher_run: TeacherRun) -> tuple[networks.Student, networks.StudentParams]:
+    """The network and the shapes and dtypes of its params (nothing is initialised: for deserialization)."""
     proprio = observations.sizes(teacher_run.env)["proprio"]
     net = networks.make_network(run.network, teacher_run.network, robot.NUM_JOINTS)
-    weights = net.init(jax.random.PRNGKey(0), jnp.zeros((1, run.network.history_len, proprio)))
-    params = networks.StudentParams(network=weights, obs_mean=jnp.zeros(proprio), obs_std=jnp.ones(proprio))
-    return net, params
+
+    def init() -> networks.StudentParams:
+        weights = net.init(jax.random.PRNGKey(0), jnp.zeros((1, run.network.history_len, proprio)))
+        return networks.StudentParams(network=weights, obs_mean=jnp.zeros(proprio), obs_std=jnp.ones(proprio))
+
+    return net, jax.eval_shape(init)
 
 
 @dataclass(frozen=True)

@@ -248,29 +248,31 @@ def segment_buffer(segments: buffer_lib.Segments) -> buffer_lib.Buffer:
 # The impure loop
 
 
-def _compile_loop(fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames, score_batch):
+def _compile_loop(fns, new_buffers, k_init, jit: dict[str, Callable], on_frames: int, score_batch: int) -> float:
     """Compile every jitted function of the loop before it starts, all at once, one thread each; returns the
     seconds it took. The two rollouts (collect and the task rollout) each compile their own env step, which
     dominates start-up; XLA's compiler runs without the GIL, so threads overlap those parts (the 2-core CPU smoke
     run starts 11.5 s sooner; on an H100 start-up stays ~60 s: see benchmarks/RESULTS.md). Lowering with the
     arguments' shapes (jax.eval_shape, nothing runs) fills each function's jit cache: the loop's first calls
-    then run at once."""
+    then run at once. (The small ones are jitted too: run eagerly, each of their ops would compile on its own.)"""
     t = time.perf_counter()
     key, beta_i = jax.eval_shape(lambda: k_init), jax.ShapeDtypeStruct((), jnp.float32)
     fs, rs = jax.eval_shape(fns.init, k_init)
-    stacked = jax.eval_shape(lambda p: stack([p] * score_batch), fs.params)
     segments = jax.eval_shape(fns.collect, fs.params, rs, key, beta_i)[1]
     train, hold = jax.eval_shape(fns.split, segments)
     data, holdout = jax.eval_shape(new_buffers)
     jobs = [
-        (init, (k_init,)),
-        (collect, (fs.params, rs, key, beta_i)),
-        (fit, (fs, data, key)),
-        (task, (stacked, key)),
-        (add, (data, train, key)),
-        (add, (holdout, hold, key)),
-        (loss_on, (fs.params, jax.eval_shape(segment_buffer, train), key, on_frames)),
-        (loss_on, (fs.params, holdout, key, LOSS_FRAMES)),
+        (jit["init"], (k_init,)),
+        (jit["collect"], (fs.params, rs, key, beta_i)),
+        (jit["fit"], (fs, data, key)),
+        (jit["task"], ([fs.params] * score_batch, key)),
+        (jit["add"], (data, train, key)),
+        (jit["add"], (holdout, hold, key)),
+        (jit["loss_on"], (fs.params, jax.eval_shape(segment_buffer, train), key, on_frames)),
+        (jit["loss_on"], (fs.params, holdout, key, LOSS_FRAMES)),
+        (jit["split"], (segments,)),
+        (jit["regret_set"], (hold,)),
+        (jit["finite"], (fs.params,)),
     ]
     with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
         for done in [pool.submit(lambda f=f, a=a: f.lower(*a).compile()) for f, a in jobs]:
@@ -320,14 +322,17 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     loss_on = jax.jit(fns.dataset_loss, static_argnums=3)
     # Every iterate is scored, score_batch of them in one rollout: their envs step side by side (a GPU runs
     # 8 x 512 envs in far less than 8 times the time of 512; the rollout is 64% of an iteration unbatched).
-    task = jax.jit(jax.vmap(fns.task_rollout, in_axes=(0, None)))
+    task = jax.jit(lambda params, k: jax.vmap(fns.task_rollout, in_axes=(0, None))(stack(params), k))
+    split = jax.jit(fns.split)
+    regret_set = jax.jit(lambda hold: segment_buffer(jax.tree.map(lambda x: x[: d.regret_segments], hold)))
+    finite_params = jax.jit(lambda p: jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)])))
     on_frames = min(LOSS_FRAMES, n_train * d.rollout_length)
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
-    compile_s = _compile_loop(
-        fns, new_buffers, k_init, init, collect, fit, add, loss_on, task, on_frames, d.score_batch
-    )
+    jitted = dict(init=init, collect=collect, fit=fit, add=add, loss_on=loss_on, task=task, split=split)
+    jitted.update(regret_set=regret_set, finite=finite_params)
+    compile_s = _compile_loop(fns, new_buffers, k_init, jitted, on_frames, d.score_batch)
     fs, rs = init(k_init)
     data, holdout = new_buffers()
     eval_key = jax.random.PRNGKey(cfg.seed + 7919)  # the same held-out task rollout for every iterate
@@ -346,7 +351,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
             batch, pending[:] = pending[: d.score_batch], pending[d.score_batch :]
             params = [p for _, p in batch]
             params += params[-1:] * (d.score_batch - len(params))
-            metrics = jax.device_get(task(stack(params), eval_key))
+            metrics = jax.device_get(task(params, eval_key))
             for b, (r, _) in enumerate(batch):
                 rows[r].update(_floats({k: v[b] for k, v in metrics.items()}))
                 j = int(rows[r]["iterate"])
@@ -369,13 +374,13 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         t_collect = time.perf_counter()
         rs, segments, roll = jax.block_until_ready(collect(fs.params, rs, k_roll, jnp.float32(b)))
         t_fit = time.perf_counter()
-        train_segs, hold_segs = fns.split(segments)
+        train_segs, hold_segs = split(segments)
         # SCORE pi_i on D_i before fitting: l_i(pi_i)
         on_policy = loss_on(fs.params, segment_buffer(train_segs), k_loss, on_frames)
         # AGGREGATE
         data = add(data, train_segs, k_add)
         holdout = add(holdout, hold_segs, k_hold)
-        regret_sets.append(segment_buffer(jax.tree.map(lambda x: x[: d.regret_segments], hold_segs)))
+        regret_sets.append(regret_set(hold_segs))
         # FIT pi_{i+1} on all of D
         fs, fit_metrics = jax.block_until_ready(fit(fs, data, k_fit))
         # EVALUATE pi_{i+1}
@@ -405,7 +410,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         }
         row = {**_floats(jax.device_get(row)), **rows[-1]}
         finite = all(math.isfinite(v) for k, v in row.items() if k.startswith("loss")) and bool(
-            jax.device_get(jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(fs.params)])))
+            finite_params(fs.params)
         )
         if not finite:
             raise SystemExit(
@@ -566,7 +571,8 @@ def _finish(run_dir, cfg, teacher, env, fns, rows, regret_sets, loss_on) -> dict
         shutil.rmtree(dest, ignore_errors=True)
         tmp.replace(dest)
     # L[i, j]: iterate j (1..N+1) on D_i's held-out sample (i = 1..N)
-    params = [checkpoint.load_student(_iterate_dir(run_dir, j)).params for j in range(1, len(rows) + 1)]
+    _, tmpl = checkpoint.template(cfg, teacher.run)
+    params = [teacher_ckpt.restore_checked(tmpl, _iterate_dir(run_dir, j)) for j in range(1, len(rows) + 1)]
     key = jax.random.PRNGKey(cfg.seed + 1)
     n_frames = min(8192, cfg.dagger.regret_segments * cfg.dagger.rollout_length)
     matrix = np.array([[float(loss_on(p, s, key, n_frames)) for p in params] for s in regret_sets])

@@ -144,12 +144,14 @@ def read_config(path: pathlib.Path) -> tuple[TeacherRun, dict[str, list[tuple[st
     return run, {k: [(n, int(s)) for n, s in v] for k, v in layout.items()}
 
 
-def template(run: TeacherRun) -> tuple[networks.ActorCritic, networks.TeacherParams]:
-    """The network and a params pytree of the right structure for `run` (for deserialization)."""
+def template(run: TeacherRun, shapes_only: bool = False) -> tuple[networks.ActorCritic, networks.TeacherParams]:
+    """The network and a params pytree of the right structure for `run`; `shapes_only` gives the leaves' shapes
+    and dtypes without initialising anything (all deserialization needs: running the init op by op takes ~2 s
+    on a CPU, tracing it 0.1 s)."""
     sizes = observations.sizes(run.env)
     net = networks.make_network(run.network, sizes["proprio"], robot.NUM_JOINTS)
-    params = networks.init_params(net, jax.random.PRNGKey(0), sizes["privileged"])
-    return net, params
+    init = lambda: networks.init_params(net, jax.random.PRNGKey(0), sizes["privileged"])  # noqa: E731
+    return net, (jax.eval_shape(init) if shapes_only else init())
 
 
 def restore_checked(tmpl: Any, path: pathlib.Path, name: str = "params.msgpack") -> Any:
@@ -173,7 +175,7 @@ def restore_checked(tmpl: Any, path: pathlib.Path, name: str = "params.msgpack")
 
 def read_params(path: pathlib.Path, run: TeacherRun) -> networks.TeacherParams:
     """Deserialize params.msgpack against the config's network shape."""
-    return restore_checked(template(run)[1], path)
+    return restore_checked(template(run, shapes_only=True)[1], path)
 
 
 @dataclass(frozen=True)
@@ -206,8 +208,8 @@ def load_teacher(path: str | pathlib.Path) -> Teacher:
     """Rebuild the teacher from its checkpoint directory alone."""
     path = pathlib.Path(path)
     run, layout = read_config(path)
-    params = jax.tree.map(jnp.asarray, read_params(path, run))
-    net, _ = template(run)
+    net, tmpl = template(run, shapes_only=True)
+    params = jax.tree.map(jnp.asarray, restore_checked(tmpl, path))
     infer = make_inference(net)
     # Params are an argument, not a closed-over constant: XLA may fold constants into a different (last-bit)
     # result, and the same compiled function then serves every caller.
