@@ -320,9 +320,13 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     fit = jax.jit(fns.fit)
     add = jax.jit(lambda b, s, k: buffer_lib.add(b, s, k, d.reservoir))
     loss_on = jax.jit(fns.dataset_loss, static_argnums=3)
+
     # Every iterate is scored, score_batch of them in one rollout: their envs step side by side (a GPU runs
     # 8 x 512 envs in far less than 8 times the time of 512; the rollout is 64% of an iteration unbatched).
-    task = jax.jit(lambda params, k: jax.vmap(fns.task_rollout, in_axes=(0, None))(stack(params), k))
+    def task_rollout(params: list[networks.StudentParams], k: jax.Array) -> dict[str, jax.Array]:
+        return jax.vmap(fns.task_rollout, in_axes=(0, None))(stack(params), k)
+
+    task = jax.jit(task_rollout)
     split = jax.jit(fns.split)
     regret_set = jax.jit(lambda hold: segment_buffer(jax.tree.map(lambda x: x[: d.regret_segments], hold)))
     finite_params = jax.jit(lambda p: jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(p)])))

@@ -101,7 +101,7 @@ class _CompileLog(logging.Handler):
 def test_the_loops_programs_compile_once_before_it_starts(distilled: dict) -> None:
     # dagger._compile_loop compiles them up front (in parallel); a loop call that compiled again would mean the
     # shapes given to the up-front compile differ from the loop's, and the start-up saving is lost.
-    for name in ("init", "collect", "fit", "task_rollout"):
+    for name in ("init", "collect", "fit", "task_rollout", "split"):
         assert distilled["compiled"][name] == 1, (name, distilled["compiled"])
     rows = distilled["rows"]
     assert float(rows[0]["time/compile_s"]) > 0
