@@ -346,7 +346,8 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     start = 1
     if cfg.resume:
         start, fs, rs, data, holdout, key, rows, regret_sets = _resume(cfg, run_dir, env, fs, rs, data, holdout)
-        pending = [(r, _load_iterate_params(run_dir, rows[r])) for r in range(len(rows)) if SCORE not in rows[r]]
+        unscored = [r for r in range(len(rows)) if SCORE not in rows[r]]
+        pending = list(zip(unscored, _load_iterates(run_dir, cfg, teacher, [rows[r]["iterate"] for r in unscored])))
 
     def score_pending() -> None:
         """The held-out task rollout of every pending iterate, score_batch at a time (the last batch padded
@@ -462,8 +463,10 @@ def _save_iterate(run_dir, j, cfg, teacher, params, metrics) -> None:
         checkpoint.save(path, cfg, teacher.run, params, metrics)
 
 
-def _load_iterate_params(run_dir: pathlib.Path, row: dict[str, Any]) -> networks.StudentParams:
-    return checkpoint.load_student(_iterate_dir(run_dir, int(row["iterate"]))).params
+def _load_iterates(run_dir, cfg, teacher, iterates) -> list[networks.StudentParams]:
+    """The saved params of these iterates (one template for all of them)."""
+    _, tmpl = checkpoint.template(cfg, teacher.run)
+    return [teacher_ckpt.restore_checked(tmpl, _iterate_dir(run_dir, int(j))) for j in iterates]
 
 
 def _write_csv(path: pathlib.Path, rows: list[dict[str, Any]]) -> None:
@@ -575,8 +578,7 @@ def _finish(run_dir, cfg, teacher, env, fns, rows, regret_sets, loss_on) -> dict
         shutil.rmtree(dest, ignore_errors=True)
         tmp.replace(dest)
     # L[i, j]: iterate j (1..N+1) on D_i's held-out sample (i = 1..N)
-    _, tmpl = checkpoint.template(cfg, teacher.run)
-    params = [teacher_ckpt.restore_checked(tmpl, _iterate_dir(run_dir, j)) for j in range(1, len(rows) + 1)]
+    params = _load_iterates(run_dir, cfg, teacher, range(1, len(rows) + 1))
     key = jax.random.PRNGKey(cfg.seed + 1)
     n_frames = min(8192, cfg.dagger.regret_segments * cfg.dagger.rollout_length)
     matrix = np.array([[float(loss_on(p, s, key, n_frames)) for p in params] for s in regret_sets])
