@@ -12,6 +12,7 @@ Usage:
   python benchmarks/env_throughput.py --num-envs 1024 8192 16384 --baseline                 # GPU
   python benchmarks/env_throughput.py --num-envs 8192 --types --knee-contacts both --baseline  # GPU, contacts
   python benchmarks/env_throughput.py --num-envs 8192 --types --timestep 0.005 0.01 --baseline # GPU, substeps
+  python benchmarks/env_throughput.py --num-envs 8192 --types --knee-condim 3 1 --baseline      # GPU, knee friction
   python benchmarks/env_throughput.py --num-envs 16 64 --unroll 20                             # CPU
 """
 
@@ -85,6 +86,13 @@ def main() -> None:
         default=None,
         help="physics.timestep(s) of the timed env(s) [s] (default: the config's; 0.01 = 2 substeps per control step)",
     )
+    parser.add_argument(
+        "--knee-condim",
+        type=int,
+        nargs="+",
+        default=None,
+        help="physics.knee_condim(s) of the timed feet+knees env(s) (default: the config's; 1 = frictionless knees)",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
 
@@ -92,10 +100,13 @@ def main() -> None:
     knees = {"default": [base.physics.knee_contacts], "on": [True], "off": [False], "both": [True, False]}
     types_at = args.types_at or max(args.num_envs)
     rows = []
-    for knee, ts in itertools.product(knees[args.knee_contacts], args.timestep or [base.physics.timestep]):
-        cfg = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_contacts=knee, timestep=ts))
-        env = envs.Go1Env(cfg)  # validates cfg
-        label = f"lbc-quadruped ({'feet+knees' if knee else 'feet only'}, {cfg.substeps} x {1e3 * ts:g} ms)"
+    condims = args.knee_condim or [base.physics.knee_condim]
+    variants = [(k, c) for k in knees[args.knee_contacts] for c in (condims if k else [base.physics.knee_condim])]
+    for (knee, condim), ts in itertools.product(variants, args.timestep or [base.physics.timestep]):
+        physics = dataclasses.replace(base.physics, knee_contacts=knee, timestep=ts, knee_condim=condim)
+        env = envs.Go1Env(dataclasses.replace(base, physics=physics))  # validates the config
+        contacts = ("feet+knees" if condim == 3 else f"feet+knees (condim {condim})") if knee else "feet only"
+        label = f"lbc-quadruped ({contacts}, {env.cfg.substeps} x {1e3 * ts:g} ms)"
         for n in args.num_envs:
             rows += time_env(env, n, args.unroll, args.types if n == types_at else [], label)
     if args.baseline:

@@ -12,7 +12,7 @@ steps by `num_resets_per_eval` (10 here) although the epoch ran only its own ste
 brax 0.14.2 calls `jax.device_put_replicated`, removed in jax 0.10: restored from `jax._src.api` here, in the
 benchmark only.
 
-Usage: python benchmarks/teacher_throughput.py [--updates 20] [--baseline-steps 40000000]
+Usage: python benchmarks/teacher_throughput.py [--updates 20] [--baseline-steps 40000000] [--physics 0.005,3 0.01,1]
 """
 
 from __future__ import annotations
@@ -32,7 +32,9 @@ sys.path[:0] = [
 ]  # + the repo root (no install needed)
 
 
-def ours(updates: int, num_envs: int) -> dict:
+def ours(updates: int, num_envs: int, physics: str = "") -> dict:
+    """Our PPO at the default TeacherRun, with `num_envs` envs (0: the default) and `physics` = "TIMESTEP,KNEE_CONDIM"
+    (empty: the default PhysicsConfig)."""
     import dataclasses
 
     import envs
@@ -42,6 +44,10 @@ def ours(updates: int, num_envs: int) -> dict:
     run = TeacherRun()
     if num_envs:
         run = dataclasses.replace(run, ppo=dataclasses.replace(run.ppo, num_envs=num_envs))
+    if physics:
+        ts, condim = physics.split(",")
+        p = dataclasses.replace(run.env.physics, timestep=float(ts), knee_condim=int(condim))
+        run = dataclasses.replace(run, env=dataclasses.replace(run.env, physics=p))
     run = validate(run)
     env = envs.Go1Env(run.env)
     init, update = make_train(env, run)
@@ -60,6 +66,8 @@ def ours(updates: int, num_envs: int) -> dict:
     return {
         "system": "lbc-quadruped teacher PPO",
         "num_envs": run.ppo.num_envs,
+        "timestep": run.env.physics.timestep,
+        "knee_condim": run.env.physics.knee_condim,
         "env_steps_per_s": round(updates * run.batch_size / dt),
         "compile_and_2_updates_s": round(compile_s, 1),
     }
@@ -127,19 +135,31 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=0, help="ours; 0 = the default config's")
     parser.add_argument("--baseline-steps", type=int, default=40_000_000, help="0 skips the baseline")
     parser.add_argument("--baseline-envs", type=int, default=8192)
+    parser.add_argument(
+        "--physics",
+        nargs="+",
+        default=[""],
+        help='ours at each "TIMESTEP,KNEE_CONDIM" physics (e.g. 0.005,3 0.01,1; default: the config\'s)',
+    )
+    parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
-    rows = [ours(args.updates, args.num_envs)]
-    print(json.dumps(rows[-1]), flush=True)
+    rows = []
+    for physics in args.physics:
+        rows.append(ours(args.updates, args.num_envs, physics))
+        print(json.dumps(rows[-1]), flush=True)
     if args.baseline_steps:
         rows.append(playground(args.baseline_steps, args.baseline_envs))
         print(json.dumps(rows[-1]), flush=True)
-        rows.append({"ratio_ours_over_playground": round(rows[0]["env_steps_per_s"] / rows[1]["env_steps_per_s"], 2)})
+        for r in rows[:-1]:
+            r["ratio_ours_over_playground"] = round(r["env_steps_per_s"] / rows[-1]["env_steps_per_s"], 2)
     device = jax.devices()[0].device_kind
-    print(f"\ndevice: {device}\n| system | envs | env-steps/s |\n|---|---|---|")
-    for r in rows[:2]:
-        print(f"| {r['system']} | {r['num_envs']} | {r['env_steps_per_s']:,} |")
-    if len(rows) > 2:
-        print(f"ratio: {rows[2]['ratio_ours_over_playground']}")
+    print(f"\ndevice: {device}\n| system | physics | envs | env-steps/s | ratio |\n|---|---|---|---|---|")
+    for r in rows:
+        physics = f"{1e3 * r['timestep']:g} ms, knee condim {r['knee_condim']}" if "timestep" in r else "Playground's"
+        ratio = r.get("ratio_ours_over_playground", "")
+        print(f"| {r['system']} | {physics} | {r['num_envs']} | {r['env_steps_per_s']:,} | {ratio} |")
+    if args.out:
+        args.out.write_text(json.dumps(rows, indent=1))
 
 
 if __name__ == "__main__":

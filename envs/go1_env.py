@@ -69,11 +69,15 @@ class Go1Env:
         self.rewards = rewards.active_terms(cfg.rewards)
         self.obs_sizes = observations.sizes(cfg)
         data0 = mjx.make_data(self.mjx_model, impl="jax")
-        contact = data0._impl.contact
-        if not np.all(np.asarray(contact.dim) == 3):
-            raise ValueError("every contact must have condim 3 (foot-terrain pairs only)")
-        # Pyramidal condim-3 contacts own 4 consecutive constraint rows; their forces sum to the normal force.
-        self._contact_rows = np.asarray(contact.efc_address)[:, None] + np.arange(4)[None]
+        ground = self.mj_model.geom(robot.TERRAIN)
+        if ground.condim[0] != 3 or np.any(self.mj_model.geom_priority[self.foot_geoms] >= ground.priority[0]):
+            raise ValueError("foot contacts must take the terrain's condim 3 (terrain priority above the feet's)")
+        # A pyramidal condim-3 contact owns 4 consecutive constraint rows whose forces sum to its normal force.
+        # Knee contacts may own 1 row (physics.knee_condim = 1): their 4 rows overlap the next contact's, but
+        # foot_forces keeps only foot contacts. (Slot order is static; which geoms fill a slot is known after
+        # the first collision pass, so foot_forces reads it from the data.)
+        rows = np.asarray(data0._impl.contact.efc_address)[:, None] + np.arange(4)[None]
+        self._contact_rows = np.minimum(rows, data0._impl.efc_J.shape[0] - 1)
         self._data0 = data0
         p = np.asarray(t.proportions, np.float64)
         self._type_probs = p / p.sum()
@@ -413,7 +417,7 @@ class Go1Env:
     def foot_forces(self, data: mjx.Data) -> jax.Array:
         """Normal contact force on each foot [4] [N] (FR, FL, RR, RL) from the last substep's solution."""
         impl = data._impl  # MJX-JAX keeps contacts and constraint forces here
-        normal = impl.efc_force[self._contact_rows].sum(axis=-1)  # [ncon]
+        normal = impl.efc_force[self._contact_rows].sum(axis=-1)  # [ncon] (meaningful for condim-3 contacts)
         geom = impl.contact.geom  # [ncon, 2]
         on_foot = (geom[:, :, None] == jnp.asarray(self.foot_geoms)[None, None]).any(axis=1)  # [ncon, 4]
         return normal @ on_foot.astype(normal.dtype)

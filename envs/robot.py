@@ -61,6 +61,9 @@ class PhysicsConfig:
     contacts and 1.3x the env-steps/s on an H100, but a knee meeting a step is then caught only by the geometric
     shank check (penalised, and a fall past EnvConfig.shank_fall_depth). Changing it changes the physics: retrain
     the teacher (checkpoints/feet_only has one; benchmarks/RESULTS.md compares the two)."""
+    knee_condim: int = 3
+    """Contact dimensionality of the knee bumpers on the terrain: 3 (normal + friction, like the feet) or 1
+    (normal only: a knee is stopped, not held, by the ground; 1 constraint row per contact instead of 4)."""
 
 
 def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float) -> mujoco.MjModel:
@@ -98,9 +101,13 @@ def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_
         friction=[1.0, 0.005, 0.0001],
         rgba=[0.55, 0.6, 0.65, 1.0],
     )
-    if not physics.knee_contacts:
-        for name in KNEES:
+    for name in KNEES:
+        if not physics.knee_contacts:
             spec.geom(name).conaffinity = 0
+        if physics.knee_condim != 3:
+            # The higher priority geom's condim wins (the terrain has priority 1 so that its friction wins).
+            spec.geom(name).condim = physics.knee_condim
+            spec.geom(name).priority = 2
     model = spec.compile()
     model.actuator_gainprm[:, 0] = physics.kp
     model.actuator_biasprm[:, 1] = -physics.kp

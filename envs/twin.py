@@ -150,13 +150,12 @@ class MujocoTwin:
         """Normal contact force per foot [4] [N]: pyramidal condim-3 contacts own 4 constraint rows whose
         forces sum to the normal force (what mj_contactForce decodes), vectorised over contacts."""
         addr = d.contact.efc_address[: d.ncon]
-        keep = addr >= 0
+        on_foot = (d.contact.geom[: d.ncon, :, None] == self.foot_geoms[None, None]).any(axis=1)  # [ncon, 4]
+        keep = (addr >= 0) & on_foot.any(axis=1)  # knee contacts may have condim 1 (one row): leave them out
         if not keep.any():
             return np.zeros(4)
         normal = d.efc_force[addr[keep, None] + np.arange(4)].sum(axis=1)
-        geom = d.contact.geom[: d.ncon][keep]
-        on_foot = (geom[:, :, None] == self.foot_geoms[None, None]).any(axis=1)  # [ncon, 4]
-        return normal @ on_foot
+        return normal @ on_foot[keep]
 
     def observe(self) -> dict[str, np.ndarray]:
         """Observations of every env [E, ...]."""

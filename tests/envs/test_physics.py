@@ -9,9 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from mujoco import mjx
 
 import envs
-from envs import settling
+from envs import randomize, settling, terrain
 from envs.twin import MujocoTwin
 from tests.conftest import NUM_ENVS, smoke_config
 
@@ -84,3 +85,26 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
     joints_01 = err[:5, :, 7:].max(axis=(0, 2))  # per env, first 0.1 s [rad]
     assert np.median(joints_01) < 5e-3, joints_01
     assert err[:, :, 7:].max() < 0.1, err[:, :, 7:].max(axis=(0, 2))
+
+
+@pytest.mark.parametrize("knee_condim", [3, 1])
+def test_feet_carry_the_robots_weight_at_rest(knee_condim: int) -> None:
+    """The foot forces decoded from the constraint rows (an observation) add up to the robot's weight once it
+    stands on flat ground, in MJX and in the C twin, also when the knees' contacts own one row (condim 1)."""
+    base = smoke_config()
+    cfg = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_condim=knee_condim))
+    env = envs.Go1Env(cfg)
+    t = cfg.terrain
+    weight = float(env.mj_model.body_mass.sum()) * 9.81
+    flat = terrain.to_elevation(np.zeros((t.cells, t.cells), np.float32), t.max_height).ravel()
+    m = env.mjx_model.replace(hfield_data=jnp.asarray(flat))
+    d = env._data0.replace(qpos=jnp.asarray(env.home_qpos), ctrl=jnp.asarray(env.default_pose))
+    d = jax.jit(lambda d: jax.lax.fori_loop(0, 300, lambda _, x: mjx.step(m, x), d))(d)  # 1.5 s
+    mjx_forces = np.asarray(env.foot_forces(d))
+    twin = MujocoTwin(cfg, 1)
+    twin.reset(np.zeros((1, t.cells, t.cells)), [randomize.nominal()], env.home_qpos[None], np.zeros((1, 3)))
+    for _ in range(75):  # 1.5 s of control steps
+        _, info = twin.step(np.zeros((1, env.action_size)))
+    for forces in (mjx_forces, info.foot_force[0]):
+        assert np.all(forces > 0.1 * weight), forces  # every foot carries some of it
+        assert abs(forces.sum() - weight) < 0.05 * weight, (forces, weight)
