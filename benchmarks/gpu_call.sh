@@ -9,7 +9,8 @@
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
 #                    and metrics.csv (one file per run: a call brings back at most 8 files);
 #                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
-# KNEES=on|off|both sets the env benchmarks' physics.knee_contacts (default: the config's); TEACHER_FLAGS are
+# KNEES=on|off|both sets the env benchmarks' physics.knee_contacts (default: the config's); BENCH_FLAGS are extra
+# env_throughput.py flags (e.g. --timestep 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are
 # extra `train.py teacher` flags for bench/resume (e.g. --env.physics.no-knee-contacts).
 # Everything that should come back is written or copied to $OUT: the newest checkpoint's files, metrics.csv,
 # benchmark JSON and one log per mode (log_<mode or NAME>.txt).
@@ -39,7 +40,7 @@ if [ "$mode" = throughput ]; then
   # Playground's), PPO end to end (ours vs Playground's brax PPO), DAgger rollout+relabel vs raw stepping.
   # MINUTES is unused. PROFILE=1 adds benchmarks/env_profile.py.
   python3 benchmarks/env_throughput.py --num-envs 8192 --types-at 8192 --baseline --unroll 50 --types \
-    --knee-contacts ${KNEES:-default} --out $OUT/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
+    --knee-contacts ${KNEES:-default} ${BENCH_FLAGS:-} --out $OUT/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
   timeout 330 python3 benchmarks/teacher_throughput.py --updates 20 --baseline-steps ${BASELINE_STEPS:-30000000} \
     2>&1 | grep -v "Failed to import" | tee -a "$log"
   timeout 200 python3 benchmarks/dagger_throughput.py --teacher .carry/teacher --num-envs 4096 2>&1 \
@@ -51,7 +52,7 @@ fi
 if [ "$mode" = bench ]; then
   # TYPES (default: all) limits the single-type rows, e.g. TYPES="" times only the terrain mix.
   python3 benchmarks/env_throughput.py --num-envs 8192 --types-at 8192 --baseline --unroll 50 \
-    --types ${TYPES-flat rough slope rough_slope stairs_up stairs_down obstacles} --knee-contacts ${KNEES:-default} \
+    --types ${TYPES-flat rough slope rough_slope stairs_up stairs_down obstacles} --knee-contacts ${KNEES:-default} ${BENCH_FLAGS:-} \
     --out /tmp/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
   cp /tmp/env_throughput.json "$OUT/" 2>/dev/null
   flags=""

@@ -5,7 +5,7 @@ type in MJX and compared with the C MuJoCo reference (float64, 1 ms, 100 iterati
 position error, and the highest point reached after the drop (a bounce shows up there). The default
 `PhysicsConfig` is the cheapest candidate that passes everywhere; tests/envs/test_physics.py keeps it passing.
 
-Usage: python benchmarks/physics_settings.py [--search] [--candidates 0.01,2,4 ...]
+Usage: python benchmarks/physics_settings.py [--search] [--candidates 0.01,2,4 ...] [--knee-condim 1]
 """
 
 from __future__ import annotations
@@ -51,12 +51,15 @@ def main() -> None:
         metavar="TS,IT,LS",
         help="settings to test instead of the default list, e.g. 0.01,2,4 (timestep, iterations, ls_iterations)",
     )
+    parser.add_argument("--knee-condim", type=int, default=None, help="physics.knee_condim (default: the config's)")
     args = parser.parse_args()
     try:
         candidates = [(float(ts), int(it), int(ls)) for ts, it, ls in (c.split(",") for c in args.candidates or [])]
     except ValueError:
         raise SystemExit(f"--candidates: expected TS,IT,LS triples such as 0.01,2,4, got {args.candidates}") from None
     base = envs.rough()
+    if args.knee_condim is not None:
+        base = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_condim=args.knee_condim))
     if args.search:
         search(base)
         return
