@@ -6,12 +6,16 @@ Rows (each a jitted `lax.scan` of `unroll` steps with uniform random actions, me
                              step, because auto-reset is a select)
   env, feet only             the default env with physics.knee_contacts = False (a different robot: only the
                              feet touch the terrain)
+  env, condim-1 knees        the default env with physics.knee_condim = 1 (frictionless knee contacts: 1
+                             constraint row each instead of 4)
   physics, per-env models    only the substeps of `mjx.step`, each env with its own map and DR parameters
                              (the terrain mix, then flat ground)
   physics, one shared model  flat ground, one unbatched model (no DR)
   physics, feet only         the shared model with the knee bumpers' terrain contact turned off
+  physics, condim-1 knees    the shared model with frictionless knee contacts
 The differences price the parts: the env minus physics is observation, reward, geometric checks and reset;
-per-env minus shared is the cost of batching the model; knees off is the price of the 4 extra sphere-terrain pairs.
+per-env minus shared is the cost of batching the model; knees off is the price of the 4 extra sphere-terrain pairs,
+condim-1 knees what of it is their constraint rows.
 The shared-model rows use flat ground so that every env's start height matches the one map.
 
 Usage: python benchmarks/env_profile.py --num-envs 8192 --unroll 50     # GPU
@@ -81,7 +85,13 @@ def main() -> None:
     cfg = envs.rough()
     fresh_cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, bank_size=0))
     feet_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_contacts=False))
-    variants = (("env, map bank", cfg), ("env, fresh map per reset", fresh_cfg), ("env, feet only", feet_cfg))
+    condim1_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_condim=1))
+    variants = (
+        ("env, map bank", cfg),
+        ("env, fresh map per reset", fresh_cfg),
+        ("env, feet only", feet_cfg),
+        ("env, condim-1 knees", condim1_cfg),
+    )
     built = {}
     for label, c in variants:
         env = built[label] = envs.Go1Env(c)
@@ -110,15 +120,19 @@ def main() -> None:
         ncon=int(env._data0._impl.contact.dist.shape[0]),
         nefc=int(env._data0._impl.efc_J.shape[0]),
     )
-    feet = built["env, feet only"].mjx_model.replace(hfield_data=flat.info["hfield"][0])
-    d0 = mjx.make_data(feet, impl="jax")
-    data = jax.vmap(lambda q: d0.replace(qpos=q))(flat.data.qpos)
-    record(
-        "physics, feet only",
-        *env_steps_per_second(on(feet), PhysicsState(data, jnp.zeros(n)), n, env.action_size, args.unroll),
-        ncon=int(d0._impl.contact.dist.shape[0]),
-        nefc=int(d0._impl.efc_J.shape[0]),
-    )
+    for label, variant in (
+        ("physics, feet only", "env, feet only"),
+        ("physics, condim-1 knees", "env, condim-1 knees"),
+    ):
+        model = built[variant].mjx_model.replace(hfield_data=flat.info["hfield"][0])
+        d0 = mjx.make_data(model, impl="jax")
+        data = jax.vmap(lambda q, d0=d0: d0.replace(qpos=q))(flat.data.qpos)
+        record(
+            label,
+            *env_steps_per_second(on(model), PhysicsState(data, jnp.zeros(n)), n, env.action_size, args.unroll),
+            ncon=int(d0._impl.contact.dist.shape[0]),
+            nefc=int(d0._impl.efc_J.shape[0]),
+        )
     if args.out:
         args.out.write_text(json.dumps(rows, indent=1))
     print(f"\ndevice: {device}\n| part | envs | env-steps/s |\n|---|---|---|")
