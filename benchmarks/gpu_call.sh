@@ -9,9 +9,10 @@
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
 #                    and metrics.csv (one file per run: a call brings back at most 8 files);
 #                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
-# KNEES=on|off|both sets the env benchmarks' physics.knee_contacts (default: the config's); BENCH_FLAGS are extra
-# env_throughput.py flags (e.g. --timestep 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are
-# extra `train.py teacher` flags for bench/resume (e.g. --env.physics.no-knee-contacts).
+# CACHE=1 keeps compiled programs across runs (see below). KNEES=on|off|both sets the env benchmarks'
+# physics.knee_contacts (default: the config's); BENCH_FLAGS are extra env_throughput.py flags (e.g. --timestep
+# 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are extra `train.py teacher` flags for bench/resume (e.g.
+# --env.physics.no-knee-contacts).
 # Everything that should come back is written or copied to $OUT: the newest checkpoint's files, metrics.csv,
 # benchmark JSON and one log per mode (log_<mode or NAME>.txt).
 set -uo pipefail
@@ -19,6 +20,13 @@ mode=$1
 minutes=$2
 source .whl/install-on-gpu.sh || exit 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_FLAGS=--xla_gpu_triton_gemm_any=true
+if [ -n "${CACHE:-}" ]; then
+  # CACHE=1: later runs of this call (or of a later call on the same warm machine) reuse the programs the
+  # first one compiled (JAX's persistent cache; on the 2-core CPU a second `train.py student --smoke` compiled
+  # in 22 s instead of 73 s; the GPU saving is not measured), so their wall-clock is not the cold-start figure
+  # issue 4 asks for: report timings from a run without it.
+  export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
+fi
 log=$OUT/log_${NAME:-$mode}.txt
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
