@@ -32,9 +32,9 @@ sys.path[:0] = [
 ]  # + the repo root (no install needed)
 
 
-def ours(updates: int, num_envs: int, physics: str = "") -> dict:
-    """Our PPO at the default TeacherRun, with `num_envs` envs (0: the default) and `physics` = "TIMESTEP,KNEE_CONDIM"
-    (empty: the default PhysicsConfig)."""
+def ours(updates: int, num_envs: int, physics: tuple[float, int] | None = None) -> dict:
+    """Our PPO at the default TeacherRun, with `num_envs` envs (0: the default) and `physics` = (timestep,
+    knee_condim) (None: the default PhysicsConfig)."""
     import dataclasses
 
     import envs
@@ -45,8 +45,8 @@ def ours(updates: int, num_envs: int, physics: str = "") -> dict:
     if num_envs:
         run = dataclasses.replace(run, ppo=dataclasses.replace(run.ppo, num_envs=num_envs))
     if physics:
-        ts, condim = physics.split(",")
-        p = dataclasses.replace(run.env.physics, timestep=float(ts), knee_condim=int(condim))
+        ts, condim = physics
+        p = dataclasses.replace(run.env.physics, timestep=ts, knee_condim=condim)
         run = dataclasses.replace(run, env=dataclasses.replace(run.env, physics=p))
     run = validate(run)
     env = envs.Go1Env(run.env)
@@ -143,8 +143,12 @@ def main() -> None:
     )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
+    try:  # parse every variant before the first one spends minutes compiling and training
+        variants = [(float(v.split(",")[0]), int(v.split(",")[1])) if v else None for v in args.physics]
+    except (ValueError, IndexError):
+        raise SystemExit(f"--physics: expected TIMESTEP,KNEE_CONDIM pairs such as 0.01,1, got {args.physics}") from None
     rows = []
-    for physics in args.physics:
+    for physics in variants:
         rows.append(ours(args.updates, args.num_envs, physics))
         print(json.dumps(rows[-1]), flush=True)
     if args.baseline_steps:
