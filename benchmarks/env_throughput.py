@@ -13,6 +13,7 @@ Usage:
   python benchmarks/env_throughput.py --num-envs 8192 --types --knee-contacts both --baseline  # GPU, contacts
   python benchmarks/env_throughput.py --num-envs 8192 --types --timestep 0.005 0.01 --baseline # GPU, substeps
   python benchmarks/env_throughput.py --num-envs 8192 --types --knee-condim 3 1 --baseline      # GPU, knee friction
+  python benchmarks/env_throughput.py --num-envs 8192 --types --max-contact-points 0 8 --baseline  # GPU, contact cap
   python benchmarks/env_throughput.py --num-envs 16 64 --unroll 20                             # CPU
 """
 
@@ -93,6 +94,13 @@ def main() -> None:
         default=None,
         help="physics.knee_condim(s) of the timed feet+knees env(s) (default: the config's; 1 = frictionless knees)",
     )
+    parser.add_argument(
+        "--max-contact-points",
+        type=int,
+        nargs="+",
+        default=None,
+        help="physics.max_contact_points of the timed env(s) (default: the config's; 0 = no limit)",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
 
@@ -102,10 +110,15 @@ def main() -> None:
     rows = []
     condims = args.knee_condim or [base.physics.knee_condim]
     variants = [(k, c) for k in knees[args.knee_contacts] for c in (condims if k else [base.physics.knee_condim])]
-    for (knee, condim), ts in itertools.product(variants, args.timestep or [base.physics.timestep]):
-        physics = dataclasses.replace(base.physics, knee_contacts=knee, timestep=ts, knee_condim=condim)
+    caps = args.max_contact_points or [base.physics.max_contact_points]
+    timesteps = args.timestep or [base.physics.timestep]
+    for (knee, condim), ts, cap in itertools.product(variants, timesteps, caps):
+        physics = dataclasses.replace(
+            base.physics, knee_contacts=knee, timestep=ts, knee_condim=condim, max_contact_points=cap
+        )
         env = envs.Go1Env(dataclasses.replace(base, physics=physics))  # validates the config
         contacts = ("feet+knees" if condim == 3 else f"feet+knees (condim {condim})") if knee else "feet only"
+        contacts += f", max {cap} contacts per condim" if cap else ""
         label = f"lbc-quadruped ({contacts}, {env.cfg.substeps} x {1e3 * ts:g} ms)"
         for n in args.num_envs:
             rows += time_env(env, n, args.unroll, args.types if n == types_at else [], label)

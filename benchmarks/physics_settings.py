@@ -6,6 +6,7 @@ position error, and the highest point reached after the drop (a bounce shows up 
 `PhysicsConfig` is the cheapest candidate that passes everywhere; tests/envs/test_physics.py keeps it passing.
 
 Usage: python benchmarks/physics_settings.py [--search] [--candidates 0.01,2,4 ...] [--knee-condim 1]
+       [--max-contact-points 8]
 """
 
 from __future__ import annotations
@@ -52,6 +53,12 @@ def main() -> None:
         help="settings to test instead of the default list, e.g. 0.01,2,4 (timestep, iterations, ls_iterations)",
     )
     parser.add_argument("--knee-condim", type=int, default=None, help="physics.knee_condim (default: the config's)")
+    parser.add_argument(
+        "--max-contact-points",
+        type=int,
+        default=None,
+        help="physics.max_contact_points (MJX only; default: the config's)",
+    )
     args = parser.parse_args()
     try:
         candidates = [(float(ts), int(it), int(ls)) for ts, it, ls in (c.split(",") for c in args.candidates or [])]
@@ -60,6 +67,10 @@ def main() -> None:
     base = envs.rough()
     if args.knee_condim is not None:
         base = dataclasses.replace(base, physics=dataclasses.replace(base.physics, knee_condim=args.knee_condim))
+    if args.max_contact_points is not None:
+        # C MuJoCo ignores it, so the references are unchanged; only the MJX side is capped.
+        p = dataclasses.replace(base.physics, max_contact_points=args.max_contact_points)
+        base = dataclasses.replace(base, physics=p)
     if args.search:
         search(base)
         return

@@ -12,7 +12,8 @@ steps by `num_resets_per_eval` (10 here) although the epoch ran only its own ste
 brax 0.14.2 calls `jax.device_put_replicated`, removed in jax 0.10: restored from `jax._src.api` here, in the
 benchmark only.
 
-Usage: python benchmarks/teacher_throughput.py [--updates 20] [--baseline-steps 40000000] [--physics 0.005,3 0.01,1]
+Usage: python benchmarks/teacher_throughput.py [--updates 20] [--baseline-steps 40000000]
+       [--physics 0.005,3 0.01,1 0.01,1,8]
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ sys.path[:0] = [
 ]  # + the repo root (no install needed)
 
 
-def ours(updates: int, num_envs: int, physics: tuple[float, int] | None = None) -> dict:
+def ours(updates: int, num_envs: int, physics: tuple[float, int, int] | None = None) -> dict:
     """Our PPO at the default TeacherRun, with `num_envs` envs (0: the default) and `physics` = (timestep,
-    knee_condim) (None: the default PhysicsConfig)."""
+    knee_condim, max_contact_points) (None: the default PhysicsConfig)."""
     import dataclasses
 
     import envs
@@ -45,8 +46,8 @@ def ours(updates: int, num_envs: int, physics: tuple[float, int] | None = None) 
     if num_envs:
         run = dataclasses.replace(run, ppo=dataclasses.replace(run.ppo, num_envs=num_envs))
     if physics:
-        ts, condim = physics
-        p = dataclasses.replace(run.env.physics, timestep=ts, knee_condim=condim)
+        ts, condim, mcp = physics
+        p = dataclasses.replace(run.env.physics, timestep=ts, knee_condim=condim, max_contact_points=mcp)
         run = dataclasses.replace(run, env=dataclasses.replace(run.env, physics=p))
     run = validate(run)
     env = envs.Go1Env(run.env)
@@ -68,6 +69,7 @@ def ours(updates: int, num_envs: int, physics: tuple[float, int] | None = None) 
         "num_envs": run.ppo.num_envs,
         "timestep": run.env.physics.timestep,
         "knee_condim": run.env.physics.knee_condim,
+        "max_contact_points": run.env.physics.max_contact_points,
         "env_steps_per_s": round(updates * run.batch_size / dt),
         "compile_and_2_updates_s": round(compile_s, 1),
     }
@@ -129,6 +131,14 @@ def playground(num_timesteps: int, num_envs: int) -> dict:
     }
 
 
+def _physics(spec: str) -> tuple[float, int, int]:
+    """Parse "0.01,1" or "0.01,1,8" into (timestep, knee_condim, max_contact_points)."""
+    parts = spec.split(",")
+    if len(parts) not in (2, 3):
+        raise ValueError(spec)
+    return float(parts[0]), int(parts[1]), int(parts[2]) if len(parts) == 3 else 0
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--updates", type=int, default=20)
@@ -139,14 +149,18 @@ def main() -> None:
         "--physics",
         nargs="+",
         default=[""],
-        help='ours at each "TIMESTEP,KNEE_CONDIM" physics (e.g. 0.005,3 0.01,1; default: the config\'s)',
+        help='ours at each "TIMESTEP,KNEE_CONDIM[,MAX_CONTACT_POINTS]" physics (e.g. 0.005,3 0.01,1,8; default: '
+        "the config's; MAX_CONTACT_POINTS default 0 = no limit)",
     )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
     try:  # parse every variant before the first one spends minutes compiling and training
-        variants = [(float(v.split(",")[0]), int(v.split(",")[1])) if v else None for v in args.physics]
+        variants = [_physics(v) if v else None for v in args.physics]
     except (ValueError, IndexError):
-        raise SystemExit(f"--physics: expected TIMESTEP,KNEE_CONDIM pairs such as 0.01,1, got {args.physics}") from None
+        raise SystemExit(
+            "--physics: expected TIMESTEP,KNEE_CONDIM[,MAX_CONTACT_POINTS] such as 0.01,1 or 0.01,1,8, "
+            f"got {args.physics}"
+        ) from None
     rows = []
     for physics in variants:
         rows.append(ours(args.updates, args.num_envs, physics))
@@ -159,7 +173,10 @@ def main() -> None:
     device = jax.devices()[0].device_kind
     print(f"\ndevice: {device}\n| system | physics | envs | env-steps/s | ratio |\n|---|---|---|---|---|")
     for r in rows:
-        physics = f"{1e3 * r['timestep']:g} ms, knee condim {r['knee_condim']}" if "timestep" in r else "Playground's"
+        physics = "Playground's"
+        if "timestep" in r:
+            cap = f", max {r['max_contact_points']} contacts per condim" if r["max_contact_points"] else ""
+            physics = f"{1e3 * r['timestep']:g} ms, knee condim {r['knee_condim']}{cap}"
         ratio = r.get("ratio_ours_over_playground", "")
         print(f"| {r['system']} | {physics} | {r['num_envs']} | {r['env_steps_per_s']:,} | {ratio} |")
     if args.out:

@@ -208,6 +208,11 @@ def validate(cfg: EnvConfig) -> EnvConfig:
     _check(p.iterations >= 1, "physics.iterations", f"must be >= 1 (e.g. 4), got {p.iterations}")
     _check(p.ls_iterations >= 1, "physics.ls_iterations", f"must be >= 1 (e.g. 6), got {p.ls_iterations}")
     _check(p.knee_condim in (1, 3), "physics.knee_condim", f"must be 1 or 3, got {p.knee_condim}")
+    _check(
+        p.max_contact_points >= 0,
+        "physics.max_contact_points",
+        f"must be >= 0 (0: no limit; e.g. 8), got {p.max_contact_points}",
+    )
     _check(cfg.ctrl_dt > 0, "ctrl_dt", f"must be > 0 (e.g. 0.02), got {cfg.ctrl_dt}")
     ratio = cfg.ctrl_dt / p.timestep
     _check(

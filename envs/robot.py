@@ -64,6 +64,11 @@ class PhysicsConfig:
     knee_condim: int = 3
     """Contact dimensionality of the knee bumpers on the terrain: 3 (normal + friction, like the feet) or 1
     (normal only: a knee is stopped, not held, by the ground; 1 constraint row per contact instead of 4)."""
+    max_contact_points: int = 0
+    """MJX's `max_contact_points` (0: no limit): keep at most this many contacts of each contact dimensionality
+    per step, the deepest. MJX's sphere-height-field collider emits 4 contact slots per sphere (a contact
+    manifold), so 4 feet fill 16 condim-3 slots = 64 constraint rows, most of them inactive duplicates. C MuJoCo
+    (the CPU twin) has no such limit and ignores it."""
 
 
 def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float) -> mujoco.MjModel:
@@ -108,6 +113,9 @@ def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_
             # The higher priority geom's condim wins (the terrain has priority 1 so that its friction wins).
             spec.geom(name).condim = physics.knee_condim
             spec.geom(name).priority = 2
+    if physics.max_contact_points > 0:
+        # MJX reads these tuning knobs from the model's custom numerics (mujoco.readthedocs.io, MJX "Performance").
+        spec.add_numeric(name="max_contact_points", data=[physics.max_contact_points])
     model = spec.compile()
     model.actuator_gainprm[:, 0] = physics.kp
     model.actuator_biasprm[:, 1] = -physics.kp

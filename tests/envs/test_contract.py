@@ -137,6 +137,15 @@ def test_invalid_config_names_the_field(bad: dict) -> None:
         envs.validate(dataclasses.replace(envs.rough(), **bad))
 
 
+@pytest.mark.parametrize("bad", [{"knee_condim": 2}, {"max_contact_points": -1}])
+def test_invalid_physics_names_the_field(bad: dict) -> None:
+    import dataclasses
+
+    cfg = envs.rough()
+    with pytest.raises(envs.ConfigError, match=f"physics.{next(iter(bad))}"):
+        envs.validate(dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, **bad)))
+
+
 def test_unknown_reward_term_is_an_error() -> None:
     import dataclasses
 
