@@ -33,9 +33,9 @@ sys.path[:0] = [
 ]  # + the repo root (no install needed)
 
 
-def ours(updates: int, num_envs: int, physics: tuple[float, int, int] | None = None) -> dict:
+def ours(updates: int, num_envs: int, physics: tuple[float, int, int | None] | None = None) -> dict:
     """Our PPO at the default TeacherRun, with `num_envs` envs (0: the default) and `physics` = (timestep,
-    knee_condim, max_contact_points) (None: the default PhysicsConfig)."""
+    knee_condim, max_contact_points or None for the config's) (None: the default PhysicsConfig)."""
     import dataclasses
 
     import envs
@@ -47,6 +47,7 @@ def ours(updates: int, num_envs: int, physics: tuple[float, int, int] | None = N
         run = dataclasses.replace(run, ppo=dataclasses.replace(run.ppo, num_envs=num_envs))
     if physics:
         ts, condim, mcp = physics
+        mcp = run.env.physics.max_contact_points if mcp is None else mcp
         p = dataclasses.replace(run.env.physics, timestep=ts, knee_condim=condim, max_contact_points=mcp)
         run = dataclasses.replace(run, env=dataclasses.replace(run.env, physics=p))
     run = validate(run)
@@ -131,12 +132,12 @@ def playground(num_timesteps: int, num_envs: int) -> dict:
     }
 
 
-def _physics(spec: str) -> tuple[float, int, int]:
-    """Parse "0.01,1" or "0.01,1,8" into (timestep, knee_condim, max_contact_points)."""
+def _physics(spec: str) -> tuple[float, int, int | None]:
+    """Parse "0.01,1" or "0.01,1,8" into (timestep, knee_condim, max_contact_points or None)."""
     parts = spec.split(",")
     if len(parts) not in (2, 3):
         raise ValueError(spec)
-    return float(parts[0]), int(parts[1]), int(parts[2]) if len(parts) == 3 else 0
+    return float(parts[0]), int(parts[1]), int(parts[2]) if len(parts) == 3 else None
 
 
 def main() -> None:
@@ -150,7 +151,7 @@ def main() -> None:
         nargs="+",
         default=[""],
         help='ours at each "TIMESTEP,KNEE_CONDIM[,MAX_CONTACT_POINTS]" physics (e.g. 0.005,3 0.01,1,8; default: '
-        "the config's; MAX_CONTACT_POINTS default 0 = no limit)",
+        "the config's; without MAX_CONTACT_POINTS the config's, 0 = no limit)",
     )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()

@@ -64,11 +64,12 @@ class PhysicsConfig:
     knee_condim: int = 3
     """Contact dimensionality of the knee bumpers on the terrain: 3 (normal + friction, like the feet) or 1
     (normal only: a knee is stopped, not held, by the ground; 1 constraint row per contact instead of 4)."""
-    max_contact_points: int = 0
+    max_contact_points: int = 8
     """MJX's `max_contact_points` (0: no limit): keep at most this many contacts of each contact dimensionality
     per step, the deepest. MJX's sphere-height-field collider emits 4 contact slots per sphere (a contact
-    manifold), so 4 feet fill 16 condim-3 slots = 64 constraint rows, most of them inactive duplicates. C MuJoCo
-    (the CPU twin) has no such limit and ignores it."""
+    manifold), so 4 feet and 4 knees fill 32 condim-3 slots = 128 constraint rows, most of them inactive
+    duplicates; 8 settles as the uncapped env does, 4 does not (benchmarks/RESULTS.md, "MJX's contact cap").
+    C MuJoCo (the CPU twin) has no such limit and ignores it."""
 
 
 def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_height: float) -> mujoco.MjModel:
