@@ -115,7 +115,7 @@ def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_
             spec.geom(name).condim = physics.knee_condim
             spec.geom(name).priority = 2
     if physics.max_contact_points > 0:
-        # MJX reads these tuning knobs from the model's custom numerics (mujoco.readthedocs.io, MJX "Performance").
+        # MJX (mjx/_src/collision_driver.py) reads this tuning knob from a custom numeric of the model.
         spec.add_numeric(name="max_contact_points", data=[physics.max_contact_points])
     model = spec.compile()
     model.actuator_gainprm[:, 0] = physics.kp
