@@ -8,17 +8,17 @@ Rows (each a jitted `lax.scan` of `unroll` steps with uniform random actions, me
                              feet touch the terrain)
   env, condim-1 knees        the default env with physics.knee_condim = 1 (frictionless knee contacts: 1
                              constraint row each instead of 4)
-  env, contact cap 8         the default env with physics.max_contact_points = 8 (MJX keeps the 8 deepest
-                             contacts per contact dimension instead of 4 slots per sphere: 32 slots)
+  env, no contact cap        the default env with physics.max_contact_points = 0 (every sphere keeps MJX's
+                             4 contact slots: 32, not the default's 8 deepest per contact dimension)
   physics, per-env models    only the substeps of `mjx.step`, each env with its own map and DR parameters
                              (the terrain mix, then flat ground)
   physics, one shared model  flat ground, one unbatched model (no DR)
   physics, feet only         the shared model with the knee bumpers' terrain contact turned off
   physics, condim-1 knees    the shared model with frictionless knee contacts
-  physics, contact cap 8     the shared model with the contact cap
+  physics, no contact cap    the shared model without the contact cap
 The differences price the parts: the env minus physics is observation, reward, geometric checks and reset;
 per-env minus shared is the cost of batching the model; knees off is the price of the 4 extra sphere-terrain pairs,
-condim-1 knees what of it is their constraint rows, the cap what the inactive duplicate contacts cost.
+condim-1 knees what of it is their constraint rows, no cap what the inactive duplicate contacts cost.
 The shared-model rows use flat ground so that every env's start height matches the one map.
 
 Usage: python benchmarks/env_profile.py --num-envs 8192 --unroll 50     # GPU
@@ -89,13 +89,13 @@ def main() -> None:
     fresh_cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, bank_size=0))
     feet_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_contacts=False))
     condim1_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_condim=1))
-    capped_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, max_contact_points=8))
+    uncapped_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, max_contact_points=0))
     variants = (
         ("env, map bank", cfg),
         ("env, fresh map per reset", fresh_cfg),
         ("env, feet only", feet_cfg),
         ("env, condim-1 knees", condim1_cfg),
-        ("env, contact cap 8", capped_cfg),
+        ("env, no contact cap", uncapped_cfg),
     )
     built = {}
     for label, c in variants:
@@ -128,7 +128,7 @@ def main() -> None:
     for label, variant in (
         ("physics, feet only", "env, feet only"),
         ("physics, condim-1 knees", "env, condim-1 knees"),
-        ("physics, contact cap 8", "env, contact cap 8"),
+        ("physics, no contact cap", "env, no contact cap"),
     ):
         model = built[variant].mjx_model.replace(hfield_data=flat.info["hfield"][0])
         d0 = mjx.make_data(model, impl="jax")

@@ -87,7 +87,9 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
     assert err[:, :, 7:].max() < 0.1, err[:, :, 7:].max(axis=(0, 2))
 
 
-@pytest.mark.parametrize("knee_condim, max_contact_points", [(3, 0), (1, 8)], ids=["default", "condim1-max8"])
+@pytest.mark.parametrize(
+    "knee_condim, max_contact_points", [(3, 8), (3, 0), (1, 8)], ids=["default", "uncapped", "condim1-max8"]
+)
 def test_feet_carry_the_robots_weight_at_rest(knee_condim: int, max_contact_points: int) -> None:
     """The foot forces decoded from the constraint rows (an observation) add up to the robot's weight once it
     stands on flat ground, in MJX and in the C twin, also when the knees' contacts own one row (condim 1) and
