@@ -74,8 +74,9 @@ class Go1Env:
             raise ValueError("foot contacts must take the terrain's condim 3 (terrain priority above the feet's)")
         # A pyramidal condim-3 contact owns 4 consecutive constraint rows whose forces sum to its normal force.
         # Knee contacts may own 1 row (physics.knee_condim = 1): their 4 rows overlap the next contact's, but
-        # foot_forces keeps only foot contacts. (Slot order is static; which geoms fill a slot is known after
-        # the first collision pass, so foot_forces reads it from the data.)
+        # foot_forces keeps only foot contacts. (A slot's rows are static; which geoms fill it is known only at
+        # run time, after the first collision pass and, with physics.max_contact_points, anew every step, as the
+        # deepest contacts win the slots: so foot_forces reads it from the data.)
         rows = np.asarray(data0._impl.contact.efc_address)[:, None] + np.arange(4)[None]
         self._contact_rows = np.minimum(rows, data0._impl.efc_J.shape[0] - 1)
         self._data0 = data0
