@@ -157,7 +157,7 @@ def main() -> None:
     args = parser.parse_args()
     try:  # parse every variant before the first one spends minutes compiling and training
         variants = [_physics(v) if v else None for v in args.physics]
-    except (ValueError, IndexError):
+    except ValueError:  # _physics raises it for a wrong field count too
         raise SystemExit(
             "--physics: expected TIMESTEP,KNEE_CONDIM[,MAX_CONTACT_POINTS] such as 0.01,1 or 0.01,1,8, "
             f"got {args.physics}"
