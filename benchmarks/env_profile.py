@@ -1,6 +1,6 @@
 """Where an env step's time goes: the full env and its physics alone, at one env count, in one process.
 
-Rows (each a jitted `lax.scan` of `unroll` steps with uniform random actions, median of 3 timed calls):
+Rows, at the config's physics or `--timestep` (each a jitted `lax.scan` of `unroll` steps with uniform random actions, median of 3 timed calls):
   env, map bank              the default env (terrain.bank_size > 0: resets draw maps from a bank)
   env, fresh map per reset   terrain.bank_size = 0: every reset generates its map (under vmap: every env, every
                              step, because auto-reset is a select)
@@ -73,6 +73,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--unroll", type=int, default=50)
+    parser.add_argument("--timestep", type=float, default=None, help="physics.timestep [s] (default: the config's)")
     parser.add_argument("--out", type=pathlib.Path, default=None)
     args = parser.parse_args()
     n, device = args.num_envs, jax.devices()[0].device_kind
@@ -86,6 +87,8 @@ def main() -> None:
         rows.append(row)
 
     cfg = envs.rough()
+    if args.timestep:
+        cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, timestep=args.timestep))
     fresh_cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, bank_size=0))
     feet_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_contacts=False))
     condim1_cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, knee_condim=1))
