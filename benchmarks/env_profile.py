@@ -1,6 +1,7 @@
 """Where an env step's time goes: the full env and its physics alone, at one env count, in one process.
 
-Rows, at the config's physics or `--timestep` (each a jitted `lax.scan` of `unroll` steps with uniform random actions, median of 3 timed calls):
+Rows, at the config's physics or `--timestep` (each a jitted `lax.scan` of `unroll` steps with uniform random
+actions, median of 3 timed calls):
   env, map bank              the default env (terrain.bank_size > 0: resets draw maps from a bank)
   env, fresh map per reset   terrain.bank_size = 0: every reset generates its map (under vmap: every env, every
                              step, because auto-reset is a select)
