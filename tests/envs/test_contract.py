@@ -137,13 +137,28 @@ def test_invalid_config_names_the_field(bad: dict) -> None:
         envs.validate(dataclasses.replace(envs.rough(), **bad))
 
 
-@pytest.mark.parametrize("bad", [{"knee_condim": 2}, {"max_contact_points": -1}])
-def test_invalid_physics_names_the_field(bad: dict) -> None:
+@pytest.mark.parametrize(
+    "section, field, value",
+    [
+        ("physics", "knee_condim", 2),
+        ("physics", "max_contact_points", -1),
+        ("terrain", "bank_size", -1),
+        ("terrain", "proportions", (1.0, 1.0)),
+        ("commands", "lin_vel_x", (1.0, -1.0)),
+        ("commands", "heading_prob", 1.5),
+        ("randomization", "friction", (0.0, 1.0)),
+        ("rewards", "tracking_sigma", 0.0),
+        ("noise", "level", -1.0),
+        ("curriculum", "promote_distance", 10.0),
+    ],
+)
+def test_invalid_nested_field_names_the_field(section: str, field: str, value: object) -> None:
     import dataclasses
 
     cfg = envs.rough()
-    with pytest.raises(envs.ConfigError, match=f"physics.{next(iter(bad))}"):
-        envs.validate(dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, **bad)))
+    bad = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **{field: value})})
+    with pytest.raises(envs.ConfigError, match=f"{section}.{field}"):
+        envs.validate(bad)
 
 
 def test_unknown_reward_term_is_an_error() -> None:
