@@ -3,6 +3,7 @@
 #   throughput -     env, PPO and DAgger throughput benchmarks, ours vs Playground's where there is one
 #   bench  MINUTES   env throughput (ours at 8192 envs per terrain type + Playground's rough Go1, same process),
 #                    then train the teacher for MINUTES wall-clock minutes
+#   teacher MINUTES  train a new teacher for MINUTES wall-clock minutes (no benchmark first)
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
@@ -11,7 +12,7 @@
 #                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
 # CACHE=1 keeps compiled programs across runs (see below). KNEES=on|off|both sets the env benchmarks'
 # physics.knee_contacts (default: the config's); BENCH_FLAGS are extra env_throughput.py flags (e.g. --timestep
-# 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are extra `train.py teacher` flags for bench/resume (e.g.
+# 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are extra `train.py teacher` flags for bench/teacher/resume (e.g.
 # --env.physics.no-knee-contacts).
 # Everything that should come back is written or copied to $OUT: the newest checkpoint's files, metrics.csv,
 # benchmark JSON and one log per mode (log_<mode or NAME>.txt).
@@ -63,6 +64,8 @@ if [ "$mode" = bench ]; then
     --types ${TYPES-flat rough slope rough_slope stairs_up stairs_down obstacles} --knee-contacts ${KNEES:-default} ${BENCH_FLAGS:-} \
     --out /tmp/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
   cp /tmp/env_throughput.json "$OUT/" 2>/dev/null
+  flags=""
+elif [ "$mode" = teacher ]; then
   flags=""
 else
   mkdir -p $run && cp -r .carry/run/. $run/
