@@ -106,7 +106,8 @@ class RewardConfig:
     soft_joint_limit: float = 0.9
     """dof_pos_limits penalizes positions beyond this fraction of the joint range."""
     only_positive: bool = True
-    """Clip the per-step total at 0 (legged_gym): early falls are not a way out of penalties."""
+    """Clip the per-step total of the terms other than `termination` at 0, then add that one (legged_gym):
+    early falls are not a way out of penalties, and a fall penalty still counts."""
 
 
 @dataclass(frozen=True)

@@ -131,9 +131,12 @@ def active_terms(cfg: RewardConfig) -> dict[str, tuple[Term, float]]:
 
 
 def compute(q: StepQuantities, cfg: RewardConfig, dt: float) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Total reward and each scaled term (`reward/<name>`), all multiplied by dt."""
+    """Total reward and each scaled term (`reward/<name>`), all multiplied by dt. With only_positive the total
+    of the other terms is clipped at 0 before the termination term is added (legged_gym's order), so a fall
+    penalty is never clipped away."""
     terms = {f"reward/{name}": fn(q, cfg) * scale * dt for name, (fn, scale) in active_terms(cfg).items()}
-    total = sum(terms.values(), jnp.float32(0.0))
+    zero = jnp.float32(0.0)
+    total = sum((v for k, v in terms.items() if k != "reward/termination"), zero)
     if cfg.only_positive:
         total = jnp.maximum(total, 0.0)
-    return total, terms
+    return total + terms.get("reward/termination", zero), terms

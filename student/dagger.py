@@ -302,9 +302,11 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     d = cfg.dagger
     env_cfg = teacher.run.env
     check_teacher_matches_env(teacher, env_cfg, cfg.teacher)
+    run_dir = pathlib.Path(cfg.run_dir)
+    if not cfg.resume:
+        teacher_ckpt.require_new_run(run_dir, ("resume.json", "iterate_*"))
     env = envs.Go1Env(rollout_env_config(env_cfg, d))
     fns = make_dagger(env, teacher, cfg)
-    run_dir = pathlib.Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     h, proprio, z_size = cfg.network.history_len, env.obs_sizes["proprio"], teacher.run.network.latent_size
     n_train = fns.n_train
@@ -346,6 +348,8 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     start = 1
     if cfg.resume:
         start, fs, rs, data, holdout, key, rows, regret_sets = _resume(cfg, run_dir, env, fs, rs, data, holdout)
+        for stale in teacher_ckpt.remove_after(run_dir, "iterate_", start):
+            print(f"removed {stale.name}: written after the resume point by a run that stopped before moving it")
         unscored = [r for r in range(len(rows)) if SCORE not in rows[r]]
         pending = list(zip(unscored, _load_iterates(run_dir, cfg, teacher, [rows[r]["iterate"] for r in unscored])))
 

@@ -77,6 +77,31 @@ def write_dir(path: pathlib.Path, files: dict[str, bytes]) -> pathlib.Path:
     return path
 
 
+def require_new_run(run_dir: pathlib.Path, patterns: tuple[str, ...]) -> None:
+    """Refuse to start a new run (one without --resume) in a directory where an earlier run left checkpoints:
+    checkpoints are never overwritten, so the new run would keep the old weights under its own names."""
+    found = sorted({p.name for pattern in patterns for p in pathlib.Path(run_dir).glob(pattern)})
+    if found:
+        shown = ", ".join(found[:3]) + (", ..." if len(found) > 3 else "")
+        raise SystemExit(
+            f"{run_dir} holds an earlier run ({shown}); continue it with --resume, or start this one in a new "
+            "--run-dir (or delete that directory)"
+        )
+
+
+def remove_after(run_dir: pathlib.Path, prefix: str, last: int) -> list[pathlib.Path]:
+    """Delete the directories run_dir/<prefix><n> with n > last and return them: on resume from `last`, these
+    are the tail of a run that stopped after writing them but before its resume point moved past them. The
+    resumed run writes them again; keeping them would keep the stopped run's weights under the new run's names."""
+    stale = []
+    for path in sorted(pathlib.Path(run_dir).glob(f"{prefix}*")):
+        suffix = path.name[len(prefix) :]
+        if path.is_dir() and suffix.isdigit() and int(suffix) > last:
+            shutil.rmtree(path)
+            stale.append(path)
+    return stale
+
+
 def layout_json(env: Any) -> bytes:
     """The observation layout of an env config, as stored in obs_layout.json."""
     return json.dumps({k: [[n, s] for n, s in v] for k, v in observations.layout(env).items()}, indent=1).encode()

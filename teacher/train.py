@@ -41,7 +41,7 @@ class TrainState:
     params: networks.TeacherParams
     opt_state: optax.OptState
     learning_rate: jax.Array
-    env_steps: jax.Array  # int32: total env steps so far
+    env_steps: jax.Array  # int32: total env steps; wraps past 2**31, so the loop counts updates * batch_size
     updates: jax.Array  # int32: updates done
 
 
@@ -226,14 +226,24 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
 class MetricsLog:
     """CSV (one row per logged update, columns fixed by the first row) and TensorBoard, side by side."""
 
-    def __init__(self, run_dir: pathlib.Path, resume: bool) -> None:
+    def __init__(self, run_dir: pathlib.Path, resume: bool, last_update: int = 0) -> None:
         from tensorboardX import SummaryWriter
 
         self.csv_path = run_dir / "metrics.csv"
         self.columns: list[str] | None = None
         if resume and self.csv_path.is_file():
-            with open(self.csv_path) as f:
-                self.columns = next(csv.reader(f), None)
+            # Rows logged after the checkpoint the run resumes from are logged again by the resumed run: drop them.
+            with open(self.csv_path, newline="") as f:
+                rows = list(csv.reader(f))
+            self.columns = rows[0] if rows else None
+            if self.columns and "update" in self.columns:
+                u = self.columns.index("update")
+                kept = [rows[0]] + [r for r in rows[1:] if r[u] and float(r[u]) <= last_update]
+                if len(kept) < len(rows):
+                    tmp = self.csv_path.with_name(f".{self.csv_path.name}.tmp")
+                    with open(tmp, "w", newline="") as f:
+                        csv.writer(f).writerows(kept)
+                    tmp.replace(self.csv_path)
         elif self.csv_path.exists():
             self.csv_path.unlink()
         self.tb = SummaryWriter(str(run_dir / "tb"))
@@ -271,6 +281,8 @@ def run(cfg: TeacherRun) -> pathlib.Path:
     cfg = resolve(cfg)
     run_dir = pathlib.Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
+    if not cfg.resume:
+        checkpoint.require_new_run(run_dir, ("LATEST", "checkpoint_*"))
     env = envs.Go1Env(cfg.env)
     init, update = make_train(env, cfg)
     init_jit = jax.jit(init)
@@ -297,13 +309,15 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         env_state = jax.jit(env.restore_state)(saved["env_state"])
         start_updates = int(ts.updates)
         wall_offset = float(json.loads((ckpt / "metrics.json").read_text()).get("wall_clock_s", 0.0))
-        print(f"resumed from {ckpt} at update {start_updates} ({int(ts.env_steps):,} env steps)")
+        for stale in checkpoint.remove_after(run_dir, "checkpoint_", start_updates):
+            print(f"removed {stale.name}: written after {ckpt.name} by a run that stopped before naming it in LATEST")
+        print(f"resumed from {ckpt} at update {start_updates} ({int(ts.updates) * cfg.batch_size:,} env steps)")
 
-    log = MetricsLog(run_dir, resume=cfg.resume)
+    log = MetricsLog(run_dir, resume=cfg.resume, last_update=start_updates)
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.num_updates, initial=start_updates, desc="teacher", unit="update")
-    last_log_time, last_log_steps = time.perf_counter(), int(ts.env_steps)
+    last_log_time, last_log_steps = time.perf_counter(), int(ts.updates) * cfg.batch_size
     summary: dict[str, float] = {}
     ckpt_path = checkpoint.latest(run_dir)
     first_update_s = None
@@ -322,9 +336,10 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             )
         is_last = done_updates == cfg.num_updates
         out_of_time = cfg.max_minutes > 0 and (time.perf_counter() - t_start) / 60 >= cfg.max_minutes
-        if done_updates % cfg.log_every == 0 or is_last or out_of_time:
+        save = done_updates % cfg.checkpoint_every == 0 or is_last or out_of_time
+        if done_updates % cfg.log_every == 0 or save:  # a checkpoint's metrics.json is its own update's row
             metrics = jax.device_get(metrics)
-            now, steps = time.perf_counter(), int(ts.env_steps)
+            now, steps = time.perf_counter(), int(ts.updates) * cfg.batch_size
             sps = (steps - last_log_steps) / max(now - last_log_time, 1e-9)
             last_log_time, last_log_steps = now, steps
             levels = curriculum.summary(
@@ -351,7 +366,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
                 level=f"{levels['curriculum/mean_level']:.2f}",
             )
         bar.update(1)
-        if done_updates % cfg.checkpoint_every == 0 or is_last or out_of_time:
+        if save:
             try:
                 ckpt_path = save_checkpoint(run_dir, cfg, ts, env_state, env, key, summary, first_update_s)
             except OSError as e:

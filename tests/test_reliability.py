@@ -161,6 +161,25 @@ def test_invalid_values_name_the_field_before_compiling(args: tuple, field: str,
     assert time.perf_counter() - t0 < 60, "the error came after compiling"
 
 
+def test_a_new_run_refuses_a_directory_with_an_earlier_runs_checkpoints(
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    student_dir = tmp_path / "student"
+    student_dir.mkdir()
+    (student_dir / "resume.json").write_text("{}")
+    teacher = str(teacher_run_dir / "checkpoint_000002")
+    for run_dir, args in (
+        (teacher_run_dir, ("teacher", "--smoke")),
+        (student_dir, ("student", "--smoke", "--teacher", teacher)),
+    ):
+        before = tree_hash(run_dir)
+        t0 = time.perf_counter()
+        out = cli(*args, "--run-dir", str(run_dir))
+        assert out.returncode != 0 and "--resume" in out.stderr and str(run_dir) in out.stderr, out.stderr[-1500:]
+        assert "Traceback" not in out.stderr and time.perf_counter() - t0 < 60, "the error came after compiling"
+        assert tree_hash(run_dir) == before
+
+
 def test_unknown_flags_and_keys_are_errors() -> None:
     out = cli("teacher", "--ppo.num-env", "8")
     assert out.returncode != 0 and "num-env" in out.stderr
@@ -268,7 +287,16 @@ def test_teacher_resume_gives_the_uninterrupted_parameters(
     teacher_train.run(TeacherRun(smoke=True, run_dir=str(straight), total_steps=96))
     resumed = tmp_path / "resumed"
     shutil.copytree(teacher_run_dir, resumed)  # stopped after update 2
+    # As if a run had written checkpoint 3 and logged update 3, then died before pointing LATEST at it: the
+    # resumed run must replace both (a stale directory of that name holds other weights: checkpoint 1's).
+    shutil.copytree(resumed / "checkpoint_000001", resumed / "checkpoint_000003")
+    with open(resumed / "metrics.csv") as f:
+        header = next(csv.reader(f))
+    with open(resumed / "metrics.csv", "a", newline="") as f:
+        csv.writer(f).writerow(["3" if c == "update" else "-1" for c in header])
     teacher_train.run(TeacherRun(smoke=True, run_dir=str(resumed), total_steps=96, resume=True))
+    updates = [r["update"] for r in csv.DictReader((resumed / "metrics.csv").read_text().splitlines())]
+    assert updates == [r["update"] for r in csv.DictReader((straight / "metrics.csv").read_text().splitlines())]
     a = teacher_ckpt.read_params(
         straight / "checkpoint_000003", teacher_ckpt.read_config(straight / "checkpoint_000003")[0]
     )
@@ -283,6 +311,8 @@ def test_teacher_resume_gives_the_uninterrupted_parameters(
 def test_student_resume_gives_the_uninterrupted_parameters(
     teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
 ) -> None:
+    import shutil
+
     from student import dagger
     from student.config import StudentRun
 
@@ -295,6 +325,8 @@ def test_student_resume_gives_the_uninterrupted_parameters(
 
     run("straight", 3, score_batch=1)
     run("resumed", 2, score_batch=2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
+    # As if a run had saved iterate 4 and died before its resume state: resume must write iterate 4 anew.
+    shutil.copytree(tmp_path / "resumed" / "iterate_001", tmp_path / "resumed" / "iterate_004")
     # As if the run had been killed before iterate 3 was scored: resume must score it from its saved params.
     meta_path = tmp_path / "resumed" / "resume.json"
     meta = json.loads(meta_path.read_text())

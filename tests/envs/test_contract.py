@@ -161,6 +161,26 @@ def test_invalid_nested_field_names_the_field(section: str, field: str, value: o
         envs.validate(bad)
 
 
+def test_only_positive_clips_the_other_terms_but_keeps_the_fall_penalty() -> None:
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    z3, z4, z12 = jnp.zeros(3), jnp.zeros(4), jnp.zeros(12)
+    q = rewards.StepQuantities(
+        command=z3, lin_vel=z3, ang_vel=z3, gravity=jnp.array([0.0, 0.0, -1.0]), joint_pos=z12, joint_vel=z12,
+        joint_acc=z12, torques=jnp.full(12, 2.0), action=z12, last_action=z12, air_time_on_touchdown=z4,
+        touchdown=z4, shank_collisions=jnp.float32(0.0), joint_limit_excess=z12, fell=jnp.float32(1.0),
+    )  # fmt: skip
+    cfg = dataclasses.replace(envs.rough().rewards, scales={"torques": -1.0, "termination": -200.0})
+    total, terms = rewards.compute(q, cfg, dt=0.02)
+    # torques: -48 * 0.02 = -0.96, clipped to 0; termination: -200 * 0.02 = -4, added after the clip
+    np.testing.assert_allclose([terms["reward/torques"], terms["reward/termination"]], [-0.96, -4.0], rtol=1e-6)
+    np.testing.assert_allclose(total, -4.0, rtol=1e-6)
+    unclipped, _ = rewards.compute(q, dataclasses.replace(cfg, only_positive=False), dt=0.02)
+    np.testing.assert_allclose(unclipped, -4.96, rtol=1e-6)
+
+
 def test_unknown_reward_term_is_an_error() -> None:
     import dataclasses
 
