@@ -9,6 +9,7 @@ Whatever is not shipped yet is skipped and named; with no teacher at all it fall
 from __future__ import annotations
 
 import pathlib
+import shutil
 
 from envs import evaluation
 
@@ -53,6 +54,8 @@ def run(
         holdout_fraction=0.125,
     )
     fresh = out / "student"
+    if fresh.exists():  # the demo's own output from an earlier demo: every demo distils a fresh student
+        shutil.rmtree(fresh)
     summary = distil(StudentRun(teacher=str(teacher), dagger=dagger, run_dir=str(fresh)))
     policies = {"teacher": teacher}
     for name in ("student", "bc"):
