@@ -524,15 +524,15 @@ def _resume(cfg, run_dir, env, fs, rs, data, holdout):
         raise SystemExit(f"--resume: no resume.json in {run_dir}; start without --resume")
     meta = json.loads(meta_path.read_text())
     saved_cfg = configio.from_dict(StudentRun, meta["config"], "resume.json config")
-    differ = [
-        k
-        for k in configio.differences(saved_cfg, cfg, ignore=("resume", "run_dir", "save_buffer_mb"))
-        if k not in ("dagger.iterations", "dagger.score_batch")
-    ]  # a run may be extended, and scoring batched differently
+    # A run may be extended (except under the linear beta schedule, whose slope N sets) and score differently.
+    extendable = ("dagger.score_batch",) + (() if cfg.dagger.beta_schedule == "linear" else ("dagger.iterations",))
+    ignore = ("resume", "run_dir", "save_buffer_mb")
+    differ = [k for k in configio.differences(saved_cfg, cfg, ignore=ignore) if k not in extendable]
     if differ:
+        may = "--dagger.iterations (not with the linear beta schedule), --dagger.score-batch"
         raise SystemExit(
             f"--resume: {', '.join(differ)} differ from the config saved in {run_dir}; resume with the "
-            "same values (only --dagger.iterations, --dagger.score-batch, the directory and save_buffer_mb may change)"
+            f"same values (only {may}, the directory and save_buffer_mb may change)"
         )
     n_iter = meta["iteration"]
     template = _resume_payload(fs, rs, data, holdout, jax.random.PRNGKey(0), env, meta["buffer_saved"])
