@@ -11,6 +11,9 @@ actions, median of 3 timed calls):
                              constraint row each instead of 4)
   env, no contact cap        the default env with physics.max_contact_points = 0 (every sphere keeps MJX's
                              4 contact slots: 32, not the default's 8 deepest per contact dimension)
+  env without X              the default env with one non-physics part removed, to price it (not a usable env):
+                             `height scan` (zeros), `terrain checks` (trunk/hip/shank depths: zeros), `resampling
+                             reset` (every reset returns one cached episode start, as brax's AutoResetWrapper does)
   physics, per-env models    only the substeps of `mjx.step`, each env with its own map and DR parameters
                              (the terrain mix, then flat ground)
   physics, one shared model  flat ground, one unbatched model (no DR)
@@ -33,6 +36,7 @@ import dataclasses
 import json
 import pathlib
 import sys
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
@@ -68,6 +72,40 @@ def physics_step(env: envs.Go1Env):
         return PhysicsState(d, d.qpos[2])
 
     return step
+
+
+def without_parts(env: envs.Go1Env) -> dict[str, Callable]:
+    """Batched steps of `env` with one non-physics part replaced by a constant while the step is traced (the
+    patches are undone when tracing ends, so each compiled program keeps its own)."""
+    from envs import go1_env, observations, robot
+
+    def traced_with(patches: dict[tuple[object, str], Callable]) -> Callable:
+        batched = jax.vmap(env.step)
+
+        def step(state, action):
+            saved = {(obj, name): getattr(obj, name) for obj, name in patches}
+            try:
+                for (obj, name), fn in patches.items():
+                    setattr(obj, name, fn)
+                return batched(state, action)
+            finally:
+                for (obj, name), fn in saved.items():
+                    setattr(obj, name, fn)
+
+        return step
+
+    n_scan = env.cfg.height_scan_x[2] * env.cfg.height_scan_y[2]
+    cached = jax.jit(env._new_episode)(jax.random.PRNGKey(1), jnp.int32(0), jnp.int32(0))
+    return {
+        "height scan": traced_with({(observations, "height_scan"): lambda xp, cfg, h, pos, yaw: jnp.zeros(n_scan)}),
+        "terrain checks": traced_with(
+            {
+                (go1_env.geometry, "shank_depth"): lambda xp, cfg, h, p, m: jnp.full(12, -1.0),
+                (go1_env.geometry, "body_depth"): lambda xp, cfg, h, q: jnp.full(len(robot.BODY_POINTS), -1.0),
+            }
+        ),
+        "resampling reset": traced_with({(env, "_new_episode"): lambda key, terrain_type, level: cached}),
+    }
 
 
 def main() -> None:
@@ -106,6 +144,10 @@ def main() -> None:
         env = built[label] = envs.Go1Env(c)
         state = jax.jit(jax.vmap(env.reset))(keys)
         record(label, *env_steps_per_second(jax.vmap(env.step), state, n, env.action_size, unroll=args.unroll))
+    env = built["env, map bank"]
+    state = jax.jit(jax.vmap(env.reset))(keys)
+    for part, step in without_parts(env).items():
+        record(f"env without {part}", *env_steps_per_second(step, state, n, env.action_size, unroll=args.unroll))
 
     env = built["env, map bank"]
     step = physics_step(env)
