@@ -27,6 +27,7 @@ The shared-model rows use flat ground so that every env's start height matches t
 
 Usage: python benchmarks/env_profile.py --num-envs 8192 --unroll 50     # GPU
        JAX_PLATFORMS=cpu python benchmarks/env_profile.py --num-envs 64 --unroll 10
+       python benchmarks/env_profile.py --num-envs 8192 --unroll 50 --timestep 0.01 --quick   # GPU, the parts only
 """
 
 from __future__ import annotations
@@ -113,6 +114,11 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=64)
     parser.add_argument("--unroll", type=int, default=50)
     parser.add_argument("--timestep", type=float, default=None, help="physics.timestep [s] (default: the config's)")
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help="only the default env, its 'env without X' rows and its physics (per-env models, mix)",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=None)
     args = parser.parse_args()
     n, device = args.num_envs, jax.devices()[0].device_kind
@@ -140,7 +146,7 @@ def main() -> None:
         ("env, no contact cap", uncapped_cfg),
     )
     built = {}
-    for label, c in variants:
+    for label, c in variants[:1] if args.quick else variants:
         env = built[label] = envs.Go1Env(c)
         state = jax.jit(jax.vmap(env.reset))(keys)
         record(label, *env_steps_per_second(jax.vmap(env.step), state, n, env.action_size, unroll=args.unroll))
@@ -162,6 +168,8 @@ def main() -> None:
         models = jax.jit(jax.vmap(env._model))(state.info)
         carry = _Carry(PhysicsState(state.data, jnp.zeros(n)), models)
         record(label, *env_steps_per_second(per_env, carry, n, env.action_size, unroll=args.unroll))
+        if args.quick:
+            return report(rows, device, args.out)
     ps = PhysicsState(flat.data, jnp.zeros(n))
     shared = env.mjx_model.replace(hfield_data=flat.info["hfield"][0])
     on = lambda m: jax.vmap(lambda s, a: step(s, a, m))  # noqa: E731  (one unbatched model for every env)
@@ -185,8 +193,12 @@ def main() -> None:
             ncon=int(d0._impl.contact.dist.shape[0]),
             nefc=int(d0._impl.efc_J.shape[0]),
         )
-    if args.out:
-        args.out.write_text(json.dumps(rows, indent=1))
+    report(rows, device, args.out)
+
+
+def report(rows: list[dict], device: str, out: pathlib.Path | None) -> None:
+    if out:
+        out.write_text(json.dumps(rows, indent=1))
     print(f"\ndevice: {device}\n| part | envs | env-steps/s |\n|---|---|---|")
     for r in rows:
         print(f"| {r['part']} | {r['num_envs']} | {r['env_steps_per_s']:,} |")
