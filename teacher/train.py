@@ -226,7 +226,7 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
 class MetricsLog:
     """CSV (one row per logged update, columns fixed by the first row) and TensorBoard, side by side."""
 
-    def __init__(self, run_dir: pathlib.Path, resume: bool, last_update: int = 0) -> None:
+    def __init__(self, run_dir: pathlib.Path, resume: bool, last_update: int = 0, last_steps: int = 0) -> None:
         from tensorboardX import SummaryWriter
 
         self.csv_path = run_dir / "metrics.csv"
@@ -246,7 +246,8 @@ class MetricsLog:
                     tmp.replace(self.csv_path)
         elif self.csv_path.exists():
             self.csv_path.unlink()
-        self.tb = SummaryWriter(str(run_dir / "tb"))
+        # TensorBoard hides a resumed run's earlier events past its checkpoint the same way (steps are env steps)
+        self.tb = SummaryWriter(str(run_dir / "tb"), purge_step=last_steps + 1 if resume else None)
 
     def write(self, row: dict[str, float]) -> None:
         if self.columns is None:
@@ -313,7 +314,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             print(f"removed {stale.name}: written after {ckpt.name} by a run that stopped before naming it in LATEST")
         print(f"resumed from {ckpt} at update {start_updates} ({int(ts.updates) * cfg.batch_size:,} env steps)")
 
-    log = MetricsLog(run_dir, resume=cfg.resume, last_update=start_updates)
+    log = MetricsLog(run_dir, cfg.resume, last_update=start_updates, last_steps=start_updates * cfg.batch_size)
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.num_updates, initial=start_updates, desc="teacher", unit="update")
