@@ -348,8 +348,8 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     start = 1
     if cfg.resume:
         start, fs, rs, data, holdout, key, rows, regret_sets = _resume(cfg, run_dir, env, fs, rs, data, holdout)
-        for stale in teacher_ckpt.remove_after(run_dir, "iterate_", start):
-            print(f"removed {stale.name}: written after the resume point by a run that stopped before moving it")
+        for stale in teacher_ckpt.set_aside_after(run_dir, "iterate_", start):
+            print(f"moved {stale.name} to {stale.parent}: it is newer than the resume point (iterate {start})")
         unscored = [r for r in range(len(rows)) if SCORE not in rows[r]]
         pending = list(zip(unscored, _load_iterates(run_dir, cfg, teacher, [rows[r]["iterate"] for r in unscored])))
 
@@ -525,14 +525,16 @@ def _resume(cfg, run_dir, env, fs, rs, data, holdout):
     meta = json.loads(meta_path.read_text())
     saved_cfg = configio.from_dict(StudentRun, meta["config"], "resume.json config")
     # A run may be extended (except under the linear beta schedule, whose slope N sets) and score differently.
-    extendable = ("dagger.score_batch",) + (() if cfg.dagger.beta_schedule == "linear" else ("dagger.iterations",))
+    linear = cfg.dagger.mode == "dagger" and cfg.dagger.beta_schedule == "linear"
+    extendable = ("dagger.score_batch",) + (() if linear else ("dagger.iterations",))
     ignore = ("resume", "run_dir", "save_buffer_mb")
     differ = [k for k in configio.differences(saved_cfg, cfg, ignore=ignore) if k not in extendable]
     if differ:
-        may = "--dagger.iterations (not with the linear beta schedule), --dagger.score-batch"
+        may = ", ".join("--" + k.replace("_", "-") for k in extendable)
         raise SystemExit(
             f"--resume: {', '.join(differ)} differ from the config saved in {run_dir}; resume with the "
-            f"same values (only {may}, the directory and save_buffer_mb may change)"
+            f"same values (only {may}, the directory and save_buffer_mb may change"
+            + (": the linear beta schedule fixes --dagger.iterations)" if linear else ")")
         )
     n_iter = meta["iteration"]
     template = _resume_payload(fs, rs, data, holdout, jax.random.PRNGKey(0), env, meta["buffer_saved"])

@@ -13,6 +13,8 @@ import shutil
 
 from envs import evaluation
 
+DEMO_MARK = ".lbc-demo"  # marks a directory the demo made, so the next demo may replace it
+
 GPU_COMMANDS = """Full-scale versions (GPU):
   python train.py teacher --run-dir runs/teacher                                  # PPO teacher, 4096 envs
   python train.py student --teacher checkpoints/teacher --run-dir runs/student    # DAgger, 4096 envs
@@ -54,8 +56,14 @@ def run(
         holdout_fraction=0.125,
     )
     fresh = out / "student"
-    if fresh.exists():  # the demo's own output from an earlier demo: every demo distils a fresh student
+    if fresh.exists():  # every demo distils a fresh student; remove an earlier demo's, never anything else
+        if not (fresh / DEMO_MARK).is_file():
+            raise SystemExit(
+                f"{fresh} exists and is not an earlier demo's student; pass another --out-dir (or delete it)"
+            )
         shutil.rmtree(fresh)
+    fresh.mkdir(parents=True)
+    (fresh / DEMO_MARK).write_text("written by the demo (train.py with no arguments); the next demo replaces it\n")
     summary = distil(StudentRun(teacher=str(teacher), dagger=dagger, run_dir=str(fresh)))
     policies = {"teacher": teacher}
     for name in ("student", "bc"):

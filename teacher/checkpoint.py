@@ -89,17 +89,25 @@ def require_new_run(run_dir: pathlib.Path, patterns: tuple[str, ...]) -> None:
         )
 
 
-def remove_after(run_dir: pathlib.Path, prefix: str, last: int) -> list[pathlib.Path]:
-    """Delete the directories run_dir/<prefix><n> with n > last and return them: on resume from `last`, these
-    are the tail of a run that stopped after writing them but before its resume point moved past them. The
-    resumed run writes them again; keeping them would keep the stopped run's weights under the new run's names."""
-    stale = []
+def set_aside_after(run_dir: pathlib.Path, prefix: str, last: int) -> list[pathlib.Path]:
+    """Move the directories run_dir/<prefix><n> with n > last into run_dir/stale/ and return their new paths.
+
+    On resume from `last` these are not part of the run (LATEST or the resume state names an earlier point):
+    the tail of a run that stopped after writing them but before moving its resume point past them, or a
+    future the user stepped back from. The resumed run writes those names again; moving, not deleting, keeps
+    the old weights for whoever wants them."""
+    moved = []
     for path in sorted(pathlib.Path(run_dir).glob(f"{prefix}*")):
         suffix = path.name[len(prefix) :]
         if path.is_dir() and suffix.isdigit() and int(suffix) > last:
-            shutil.rmtree(path)
-            stale.append(path)
-    return stale
+            dest = pathlib.Path(run_dir) / "stale" / path.name
+            k = 1
+            while dest.exists():
+                dest, k = dest.with_name(f"{path.name}.{k}"), k + 1
+            dest.parent.mkdir(exist_ok=True)
+            os.replace(path, dest)
+            moved.append(dest)
+    return moved
 
 
 def layout_json(env: Any) -> bytes:

@@ -237,17 +237,31 @@ class MetricsLog:
                 rows = list(csv.reader(f))
             self.columns = rows[0] if rows else None
             if self.columns and "update" in self.columns:
-                u = self.columns.index("update")
-                kept = [rows[0]] + [r for r in rows[1:] if r[u] and float(r[u]) <= last_update]
-                if len(kept) < len(rows):
+                kept = self._rows_up_to(rows, self.columns.index("update"), last_update)
+                if len(kept) < len(rows) - 1:
                     tmp = self.csv_path.with_name(f".{self.csv_path.name}.tmp")
                     with open(tmp, "w", newline="") as f:
-                        csv.writer(f).writerows(kept)
+                        csv.writer(f).writerows([self.columns, *kept])
                     tmp.replace(self.csv_path)
         elif self.csv_path.exists():
             self.csv_path.unlink()
         # TensorBoard hides a resumed run's earlier events past its checkpoint the same way (steps are env steps)
         self.tb = SummaryWriter(str(run_dir / "tb"), purge_step=last_steps + 1 if resume else None)
+
+    @staticmethod
+    def _rows_up_to(rows: list[list[str]], u: int, last_update: int) -> list[list[str]]:
+        """The data rows of updates <= last_update, the last row of each update (an earlier stopped run's
+        repeats are dropped); rows cut short by a kill mid-append are skipped."""
+        by_update: dict[float, list[str]] = {}
+        for r in rows[1:]:
+            try:
+                update = float(r[u])
+            except (IndexError, ValueError):
+                continue
+            if update <= last_update and len(r) == len(rows[0]):
+                by_update.pop(update, None)
+                by_update[update] = r
+        return sorted(by_update.values(), key=lambda r: float(r[u]))
 
     def write(self, row: dict[str, float]) -> None:
         if self.columns is None:
@@ -310,8 +324,8 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         env_state = jax.jit(env.restore_state)(saved["env_state"])
         start_updates = int(ts.updates)
         wall_offset = float(json.loads((ckpt / "metrics.json").read_text()).get("wall_clock_s", 0.0))
-        for stale in checkpoint.remove_after(run_dir, "checkpoint_", start_updates):
-            print(f"removed {stale.name}: written after {ckpt.name} by a run that stopped before naming it in LATEST")
+        for stale in checkpoint.set_aside_after(run_dir, "checkpoint_", start_updates):
+            print(f"moved {stale.name} to {stale.parent}: it is newer than LATEST ({ckpt.name}), which resumes")
         print(f"resumed from {ckpt} at update {start_updates} ({int(ts.updates) * cfg.batch_size:,} env steps)")
 
     log = MetricsLog(run_dir, cfg.resume, last_update=start_updates, last_steps=start_updates * cfg.batch_size)

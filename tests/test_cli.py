@@ -57,6 +57,13 @@ def test_demo_distils_and_compares(tmp_path: pathlib.Path) -> None:
     assert out.returncode == 0, out.stderr[-3000:]
     assert "no shipped student" in out.stdout and "fresh student" in out.stdout
     assert (tmp_path / "demo" / "eval" / "suite.json").is_file()
+    assert (tmp_path / "demo" / "student" / ".lbc-demo").is_file()  # so the next demo may replace it
+    # A student/ the demo did not make (e.g. --out-dir runs, beside a real run) is never removed.
+    (tmp_path / "other" / "student").mkdir(parents=True)
+    (tmp_path / "other" / "student" / "resume.json").write_text("{}")
+    out = run("demo", "--checkpoints", str(tmp_path / "ckpts"), "--out-dir", str(tmp_path / "other"))
+    assert out.returncode != 0 and "not an earlier demo's student" in out.stderr, out.stderr[-1500:]
+    assert (tmp_path / "other" / "student" / "resume.json").is_file()
 
 
 def test_unknown_flag_is_an_error() -> None:

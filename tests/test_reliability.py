@@ -288,15 +288,17 @@ def test_teacher_resume_gives_the_uninterrupted_parameters(
     resumed = tmp_path / "resumed"
     shutil.copytree(teacher_run_dir, resumed)  # stopped after update 2
     # As if a run had written checkpoint 3 and logged update 3, then died before pointing LATEST at it: the
-    # resumed run must replace both (a stale directory of that name holds other weights: checkpoint 1's).
+    # resumed run must replace both (the stale directory of that name, holding checkpoint 1's weights, is set aside).
     shutil.copytree(resumed / "checkpoint_000001", resumed / "checkpoint_000003")
     with open(resumed / "metrics.csv") as f:
         header = next(csv.reader(f))
     with open(resumed / "metrics.csv", "a", newline="") as f:
         csv.writer(f).writerow(["3" if c == "update" else "-1" for c in header])
+        f.write("3.0,0.1")  # and a row cut short by the kill
     teacher_train.run(TeacherRun(smoke=True, run_dir=str(resumed), total_steps=96, resume=True))
     updates = [r["update"] for r in csv.DictReader((resumed / "metrics.csv").read_text().splitlines())]
     assert updates == [r["update"] for r in csv.DictReader((straight / "metrics.csv").read_text().splitlines())]
+    assert (resumed / "stale" / "checkpoint_000003" / "params.msgpack").is_file()  # moved, not deleted
     a = teacher_ckpt.read_params(
         straight / "checkpoint_000003", teacher_ckpt.read_config(straight / "checkpoint_000003")[0]
     )
@@ -333,6 +335,7 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     meta["rows"][-1] = {k: v for k, v in meta["rows"][-1].items() if not k.startswith("task/")}
     meta_path.write_text(json.dumps(meta))
     run("resumed", 3, score_batch=2, resume=True)  # iterates 3 and 4 in one rollout
+    assert (tmp_path / "resumed" / "stale" / "iterate_004").is_dir()  # the stale one, moved aside
     a = student_ckpt.load_student(tmp_path / "straight" / "final").params
     b = student_ckpt.load_student(tmp_path / "resumed" / "final").params
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):

@@ -245,8 +245,8 @@ def test_resume_may_extend_a_run_except_under_the_linear_schedule(
         return StudentRun(dagger=DaggerConfig(beta_schedule=schedule, iterations=n), run_dir=str(tmp_path))
 
     (tmp_path / "resume.json").write_text(json.dumps({"config": configio.to_dict(cfg(3)), "iteration": 2}))
-    if allowed:  # passes the config check (SystemExit), then fails on this fake's missing resume state
-        with pytest.raises(Exception):  # noqa: B017, PT011 (SystemExit is not an Exception: it would escape)
+    if allowed:  # passes the config check, then fails on this fake's missing resume state
+        with pytest.raises(KeyError, match="buffer_saved"):
             dagger._resume(cfg(5), tmp_path, None, None, None, None, None)
     else:  # linear beta_i = 1 - (i - 1) / (N - 1): a new N would change the schedule mid-run
         with pytest.raises(SystemExit, match="dagger.iterations differ"):
