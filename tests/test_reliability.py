@@ -164,19 +164,23 @@ def test_invalid_values_name_the_field_before_compiling(args: tuple, field: str,
 def test_a_new_run_refuses_a_directory_with_an_earlier_runs_checkpoints(
     teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
 ) -> None:
+    from student import dagger
+    from student.config import StudentRun
+    from teacher import train as teacher_train
+
     student_dir = tmp_path / "student"
     student_dir.mkdir()
     (student_dir / "resume.json").write_text("{}")
     teacher = str(teacher_run_dir / "checkpoint_000002")
-    for run_dir, args in (
-        (teacher_run_dir, ("teacher", "--smoke")),
-        (student_dir, ("student", "--smoke", "--teacher", teacher)),
+    for run_dir, start in (
+        (teacher_run_dir, lambda: teacher_train.run(TeacherRun(smoke=True, run_dir=str(teacher_run_dir)))),
+        (student_dir, lambda: dagger.run(StudentRun(teacher=teacher, smoke=True, run_dir=str(student_dir)))),
     ):
         before = tree_hash(run_dir)
         t0 = time.perf_counter()
-        out = cli(*args, "--run-dir", str(run_dir))
-        assert out.returncode != 0 and "--resume" in out.stderr and str(run_dir) in out.stderr, out.stderr[-1500:]
-        assert "Traceback" not in out.stderr and time.perf_counter() - t0 < 60, "the error came after compiling"
+        with pytest.raises(SystemExit, match=f"{run_dir} holds an earlier run .*--resume"):
+            start()  # (train.py prints a SystemExit's message as one line, without a traceback)
+        assert time.perf_counter() - t0 < 30, "the error came after compiling"
         assert tree_hash(run_dir) == before
 
 
