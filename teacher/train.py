@@ -41,7 +41,7 @@ class TrainState:
     params: networks.TeacherParams
     opt_state: optax.OptState
     learning_rate: jax.Array
-    env_steps: jax.Array  # int32: total env steps; wraps past 2**31, so the loop counts updates * batch_size
+    env_steps: jax.Array  # int32, wraps past 2**31: the loop counts updates * batch_size (kept: resume files hold it)
     updates: jax.Array  # int32: updates done
 
 
@@ -326,13 +326,13 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         wall_offset = float(json.loads((ckpt / "metrics.json").read_text()).get("wall_clock_s", 0.0))
         for stale in checkpoint.set_aside_after(run_dir, "checkpoint_", start_updates):
             print(f"moved {stale.name} to {stale.parent}: it is newer than LATEST ({ckpt.name}), which resumes")
-        print(f"resumed from {ckpt} at update {start_updates} ({int(ts.updates) * cfg.batch_size:,} env steps)")
+        print(f"resumed from {ckpt} at update {start_updates} ({start_updates * cfg.batch_size:,} env steps)")
 
     log = MetricsLog(run_dir, cfg.resume, last_update=start_updates, last_steps=start_updates * cfg.batch_size)
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.num_updates, initial=start_updates, desc="teacher", unit="update")
-    last_log_time, last_log_steps = time.perf_counter(), int(ts.updates) * cfg.batch_size
+    last_log_time, last_log_steps = time.perf_counter(), start_updates * cfg.batch_size
     summary: dict[str, float] = {}
     ckpt_path = checkpoint.latest(run_dir)
     first_update_s = None
@@ -354,7 +354,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         save = done_updates % cfg.checkpoint_every == 0 or is_last or out_of_time
         if done_updates % cfg.log_every == 0 or save:  # a checkpoint's metrics.json is its own update's row
             metrics = jax.device_get(metrics)
-            now, steps = time.perf_counter(), int(ts.updates) * cfg.batch_size
+            now, steps = time.perf_counter(), done_updates * cfg.batch_size
             sps = (steps - last_log_steps) / max(now - last_log_time, 1e-9)
             last_log_time, last_log_steps = now, steps
             levels = curriculum.summary(
