@@ -32,10 +32,11 @@ log=$OUT/log_${NAME:-$mode}.txt
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
+rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
 case "$mode" in student|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
 if [ "$mode" = student ]; then
   srun=/tmp/${NAME:-student}
-  rm -rf "$srun"  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
+  rm -rf "$srun"  # (as $run above)
   t_start=$(date +%s.%N)
   timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher ${TEACHER:-.carry/teacher} --run-dir $srun --dagger.iterations "$minutes" \
     --dagger.mode "${MODE:-dagger}" \
@@ -66,13 +67,11 @@ if [ "$mode" = bench ]; then
     --types ${TYPES-flat rough slope rough_slope stairs_up stairs_down obstacles} --knee-contacts ${KNEES:-default} ${BENCH_FLAGS:-} \
     --out /tmp/env_throughput.json 2>&1 | grep -v "Failed to import" | tee -a "$log"
   cp /tmp/env_throughput.json "$OUT/" 2>/dev/null
-  rm -rf $run  # (a warm machine keeps /tmp between calls)
   flags=""
 elif [ "$mode" = teacher ]; then
-  rm -rf $run  # (a warm machine keeps /tmp between calls)
   flags=""
 else
-  rm -rf $run && mkdir -p $run && cp -r .carry/run/. $run/
+  mkdir -p $run && cp -r .carry/run/. $run/
   flags="--resume"
 fi
 python3 train.py teacher --run-dir $run --max-minutes "$minutes" --checkpoint-every 20 --log-every 5 $flags ${TEACHER_FLAGS:-} 2>&1 \
