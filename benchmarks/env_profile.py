@@ -151,25 +151,26 @@ def main() -> None:
         state = jax.jit(jax.vmap(env.reset))(keys)
         record(label, *env_steps_per_second(jax.vmap(env.step), state, n, env.action_size, unroll=args.unroll))
     env = built["env, map bank"]
-    state = jax.jit(jax.vmap(env.reset))(keys)
+    mix = jax.jit(jax.vmap(env.reset))(keys)
     for part, step in without_parts(env).items():
-        record(f"env without {part}", *env_steps_per_second(step, state, n, env.action_size, unroll=args.unroll))
+        record(f"env without {part}", *env_steps_per_second(step, mix, n, env.action_size, unroll=args.unroll))
 
-    env = built["env, map bank"]
     step = physics_step(env)
     batched = jax.vmap(step)
 
     def per_env(c: _Carry, a: jax.Array) -> _Carry:
         return _Carry(batched(c.state, a, c.models), c.models)
 
-    mix = jax.jit(jax.vmap(env.reset))(keys)
-    flat = jax.jit(jax.vmap(env.reset_to))(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
-    for label, state in (("physics, per-env models (mix)", mix), ("physics, per-env models (flat)", flat)):
+    def per_env_row(label: str, state: envs.State) -> None:
         models = jax.jit(jax.vmap(env._model))(state.info)
         carry = _Carry(PhysicsState(state.data, jnp.zeros(n)), models)
         record(label, *env_steps_per_second(per_env, carry, n, env.action_size, unroll=args.unroll))
-        if args.quick:
-            return report(rows, device, args.out)
+
+    per_env_row("physics, per-env models (mix)", mix)
+    if args.quick:
+        return report(rows, device, args.out)
+    flat = jax.jit(jax.vmap(env.reset_to))(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
+    per_env_row("physics, per-env models (flat)", flat)
     ps = PhysicsState(flat.data, jnp.zeros(n))
     shared = env.mjx_model.replace(hfield_data=flat.info["hfield"][0])
     on = lambda m: jax.vmap(lambda s, a: step(s, a, m))  # noqa: E731  (one unbatched model for every env)
