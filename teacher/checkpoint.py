@@ -275,8 +275,8 @@ def read_resume(path: pathlib.Path, target: dict[str, Any]) -> dict[str, Any]:
         return flax.serialization.from_bytes(target, f.read_bytes())
     except Exception as e:
         raise CheckpointError(
-            f"checkpoint {path}: resume.msgpack is corrupt or was written by another version of lbc-quadruped "
-            f"(its env state differs; start a new run) ({type(e).__name__}: {e})"
+            f"checkpoint {path}: resume.msgpack is corrupt, or was written by another version of lbc-quadruped "
+            f"whose saved state differs (resume with that version, or start a new run) ({type(e).__name__}: {e})"
         ) from e
 
 

@@ -9,6 +9,7 @@ import pathlib
 import subprocess
 import sys
 
+import flax.serialization
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -127,6 +128,13 @@ def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path: pathlib.Path
     (path / "config.json").unlink()
     with pytest.raises(checkpoint.CheckpointError, match="missing config.json"):
         checkpoint.load_teacher(path)
+    # A resume file that does not match this version's state: the error names both causes and both ways out.
+    template = {"step": np.zeros(3, np.float32)}
+    with pytest.raises(checkpoint.CheckpointError, match="no resume.msgpack"):
+        checkpoint.read_resume(path, template)
+    (path / "resume.msgpack").write_bytes(flax.serialization.to_bytes({"other": np.zeros(2, np.float32)}))
+    with pytest.raises(checkpoint.CheckpointError, match="corrupt, or was written by another version.*new run"):
+        checkpoint.read_resume(path, template)
 
 
 def test_invalid_ppo_config_names_the_field() -> None:
