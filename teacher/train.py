@@ -259,7 +259,6 @@ class MetricsLog:
             except (IndexError, ValueError):
                 continue
             if update <= last_update and len(r) == len(rows[0]):
-                by_update.pop(update, None)
                 by_update[update] = r
         return sorted(by_update.values(), key=lambda r: float(r[u]))
 
@@ -328,11 +327,12 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             print(f"moved {stale.name} to {stale.parent}: it is newer than LATEST ({ckpt.name}), which resumes")
         print(f"resumed from {ckpt} at update {start_updates} ({start_updates * cfg.batch_size:,} env steps)")
 
-    log = MetricsLog(run_dir, cfg.resume, last_update=start_updates, last_steps=start_updates * cfg.batch_size)
+    start_steps = start_updates * cfg.batch_size
+    log = MetricsLog(run_dir, cfg.resume, last_update=start_updates, last_steps=start_steps)
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.num_updates, initial=start_updates, desc="teacher", unit="update")
-    last_log_time, last_log_steps = time.perf_counter(), start_updates * cfg.batch_size
+    last_log_time, last_log_steps = time.perf_counter(), start_steps
     summary: dict[str, float] = {}
     ckpt_path = checkpoint.latest(run_dir)
     first_update_s = None
