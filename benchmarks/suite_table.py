@@ -1,8 +1,10 @@
 """Markdown tables from a `train.py eval` report (suite.json): success per terrain type for every policy, over
 all levels and over levels <= 7, and each policy's success and progress as a fraction of a reference policy's.
+`--misses` adds, per policy, where its unsuccessful episodes at levels <= 7 are: by terrain and command, how many
+fell and how many stayed up but fell short of the distance (with their progress / commanded distance).
 
 Usage:
-  python benchmarks/suite_table.py runs/eval/suite.json [--reference teacher]
+  python benchmarks/suite_table.py runs/eval/suite.json [--reference teacher] [--misses]
 """
 
 from __future__ import annotations
@@ -21,8 +23,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("suite", type=pathlib.Path)
     parser.add_argument("--reference", default="teacher", help="policy the others are compared with")
+    parser.add_argument("--misses", action="store_true", help="tabulate the unsuccessful episodes at levels <= 7")
     args = parser.parse_args()
-    rows = json.loads(args.suite.read_text())["rows"]
+    report = json.loads(args.suite.read_text())
+    rows = report["rows"]
     policies = list(dict.fromkeys(r["policy"] for r in rows))
     terrains = list(dict.fromkeys(r["terrain"] for r in rows))
     pick = lambda p, t=None, top=99: [  # noqa: E731
@@ -45,6 +49,24 @@ def main() -> None:
         for p in policies:
             s, prog = pooled(pick(p), "success_rate"), pooled(pick(p), "progress_m")
             print(f"| {p} | {s:.3f} | {s / s_ref:.1%} | {prog:.2f} | {prog / p_ref:.1%} |")
+    if args.misses:
+        for p, episodes in report["episodes"].items():
+            print_misses(p, [e for e in episodes if e["level"] <= 7])
+
+
+def print_misses(policy: str, episodes: list[dict]) -> None:
+    """Unsuccessful episodes by terrain and command: falls, and short ones with their distance fractions."""
+    print(f"\n{policy}: unsuccessful episodes at levels <= 7\n")
+    print("| terrain | command | episodes | falls | short of the distance | their progress / commanded |")
+    print("|---|---|---|---|---|---|")
+    cells = dict.fromkeys((e["terrain"], e["command"]) for e in episodes)
+    for terrain, command in cells:
+        eps = [e for e in episodes if (e["terrain"], e["command"]) == (terrain, command)]
+        falls = sum(e["fell"] for e in eps)
+        short = sorted(e["progress"] / e["commanded"] for e in eps if not e["success"] and not e["fell"])
+        if falls or short:
+            fractions = ", ".join(f"{f:.2f}" for f in short) or "-"
+            print(f"| {terrain} | {command} | {len(eps)} | {falls} | {len(short)} | {fractions} |")
 
 
 if __name__ == "__main__":
