@@ -99,8 +99,12 @@ class RewardConfig:
         }
     )
     """Scale of each term; a term with scale 0 is not computed. An unknown name is an error."""
-    tracking_sigma: float = 0.25
-    """Width of the exp(-err^2 / sigma) velocity-tracking kernels [(m/s)^2]."""
+    tracking_sigma: float = 0.15
+    """Width of the exp(-err^2 / sigma) velocity-tracking kernels [(m/s)^2]. With legged_gym's 0.25 the first
+    shipped teacher walked sideways down stairs at 0.31 of the commanded 0.4 m/s, a shortfall that cost it only
+    3% of the tracking reward (5% at 0.15), and fell short of 80% of the distance in half those episodes; trained
+    with 0.15 and the proportions of TerrainConfig (changed together), a teacher missed it in 1 of 20
+    (benchmarks/RESULTS.md, twelfth session)."""
     air_time_target: float = 0.5
     """feet_air_time rewards swings longer than this [s] (legged_gym)."""
     soft_joint_limit: float = 0.9
