@@ -59,9 +59,10 @@ def print_misses(policy: str, episodes: list[dict]) -> None:
     print(f"\n{policy}: unsuccessful episodes at levels <= 7\n")
     print("| terrain | command | episodes | falls | short of the distance | their progress / commanded |")
     print("|---|---|---|---|---|---|")
-    cells = dict.fromkeys((e["terrain"], e["command"]) for e in episodes)
-    for terrain, command in cells:
-        eps = [e for e in episodes if (e["terrain"], e["command"]) == (terrain, command)]
+    cells: dict[tuple[str, str], list[dict]] = {}
+    for e in episodes:
+        cells.setdefault((e["terrain"], e["command"]), []).append(e)
+    for (terrain, command), eps in cells.items():
         falls = sum(e["fell"] for e in eps)
         short = sorted(e["progress"] / e["commanded"] for e in eps if not e["success"] and not e["fell"])
         if falls or short:

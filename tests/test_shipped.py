@@ -24,7 +24,6 @@ def test_a_shipped_checkpoint_loads_and_acts(path: pathlib.Path) -> None:
 
     env_cfg, factories = policy_factories((str(path),))  # checks the layout against the checkpoint's env
     (factory,) = factories.values()
-    sizes = {k: sum(n for _, n in v) for k, v in observations.layout(env_cfg).items()}
-    obs = {k: np.zeros((2, n), np.float32) for k, n in sizes.items()}
+    obs = {k: np.zeros((2, n), np.float32) for k, n in observations.sizes(env_cfg).items()}
     actions = np.asarray(factory()(obs, np.ones(2, bool)))
     assert actions.shape == (2, 12) and np.all(np.isfinite(actions))
