@@ -104,12 +104,21 @@ class TeacherRun:
 
 
 def smoke(run: TeacherRun) -> TeacherRun:
-    """Shrink a run to CPU scale: 4 envs on small maps, 2 updates of 8 steps (more if --total-steps is set)."""
+    """Shrink a run to CPU scale: 4 envs on small maps, 2 updates of 8 steps (more if --total-steps is set).
+
+    The env keeps the run's own settings (`--env.*` flags) and only gets smaller maps and episodes."""
     ppo = dataclasses.replace(run.ppo, num_envs=4, unroll_length=8, num_epochs=2, num_minibatches=2)
     net = dataclasses.replace(run.network, encoder_hidden=(32,), policy_hidden=(32, 32), critic_hidden=(32, 32))
     steps = 64 if run.total_steps == TeacherRun().total_steps else run.total_steps
     return dataclasses.replace(
-        run, env=envs.smoke(), ppo=ppo, network=net, total_steps=steps, checkpoint_every=1, log_every=1, smoke=False
+        run,
+        env=envs.smoke(run.env),
+        ppo=ppo,
+        network=net,
+        total_steps=steps,
+        checkpoint_every=1,
+        log_every=1,
+        smoke=False,
     )
 
 

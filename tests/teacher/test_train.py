@@ -146,6 +146,20 @@ def test_invalid_ppo_config_names_the_field() -> None:
 
 
 @pytest.mark.slow
+def test_smoke_shrinks_the_env_but_keeps_the_users_flags() -> None:
+    """--smoke makes the maps and episodes small and keeps every --env.* choice, a set size included."""
+    import tyro
+
+    from teacher.config import smoke
+
+    args = ["--env.rewards.tracking-sigma", "0.3", "--env.terrain.size", "4.0", "--env.physics.timestep", "0.01"]
+    run = smoke(tyro.cli(TeacherRun, args=args))
+    assert run.env.rewards.tracking_sigma == 0.3 and run.env.physics.timestep == 0.01
+    assert run.env.terrain.size == 4.0  # set explicitly: kept
+    assert run.env.terrain.cell == envs.smoke().terrain.cell and run.env.episode_s == envs.smoke().episode_s
+    assert smoke(TeacherRun()).env == envs.smoke()  # no flags: the same small env as before
+
+
 def test_cli_smoke_trains_checkpoints_and_resumes(tmp_path: pathlib.Path) -> None:
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     cmd = [sys.executable, str(ROOT / "train.py"), "teacher", "--smoke", "--run-dir", str(tmp_path)]
