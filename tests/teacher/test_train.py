@@ -145,7 +145,6 @@ def test_invalid_ppo_config_names_the_field() -> None:
         validate(dataclasses.replace(TeacherRun(), ppo=dataclasses.replace(PPOConfig(), num_envs=0)))
 
 
-@pytest.mark.slow
 def test_smoke_shrinks_the_env_but_keeps_the_users_flags() -> None:
     """--smoke makes the maps and episodes small and keeps every --env.* choice, a set size included."""
     import tyro
@@ -160,6 +159,7 @@ def test_smoke_shrinks_the_env_but_keeps_the_users_flags() -> None:
     assert smoke(TeacherRun()).env == envs.smoke()  # no flags: the same small env as before
 
 
+@pytest.mark.slow
 def test_cli_smoke_trains_checkpoints_and_resumes(tmp_path: pathlib.Path) -> None:
     env = {**os.environ, "JAX_PLATFORMS": "cpu"}
     cmd = [sys.executable, str(ROOT / "train.py"), "teacher", "--smoke", "--run-dir", str(tmp_path)]
