@@ -184,6 +184,12 @@ def flat() -> EnvConfig:
     )
 
 
+def _shrink(cfg, **tiny):
+    """`cfg` with each field named in `tiny` set to its tiny value where it still has its class default."""
+    default = type(cfg)()
+    return dataclasses.replace(cfg, **{k: v for k, v in tiny.items() if getattr(cfg, k) == getattr(default, k)})
+
+
 def smoke(base: EnvConfig | None = None) -> EnvConfig:
     """Shrink `base` (default: the rough config) to CPU-test scale: a 3 m x 3 m map at 0.1 m cells, 2 s episodes.
 
@@ -191,27 +197,9 @@ def smoke(base: EnvConfig | None = None) -> EnvConfig:
     made on the command line (terrain mix, physics, rewards) and a size they set explicitly.
     """
     base = EnvConfig() if base is None else base
-    t0, c0, e0 = TerrainConfig(), CurriculumConfig(), EnvConfig()
-
-    def small(value, default, tiny):
-        return tiny if value == default else value
-
-    terrain = dataclasses.replace(
-        base.terrain,
-        size=small(base.terrain.size, t0.size, 3.0),
-        cell=small(base.terrain.cell, t0.cell, 0.1),
-        platform=small(base.terrain.platform, t0.platform, 0.8),
-    )
-    curriculum = dataclasses.replace(
-        base.curriculum, promote_distance=small(base.curriculum.promote_distance, c0.promote_distance, 0.8)
-    )
-    return dataclasses.replace(
-        base,
-        terrain=terrain,
-        curriculum=curriculum,
-        episode_s=small(base.episode_s, e0.episode_s, 2.0),
-        edge_margin=small(base.edge_margin, e0.edge_margin, 0.4),
-    )
+    terrain = _shrink(base.terrain, size=3.0, cell=0.1, platform=0.8)
+    curriculum = _shrink(base.curriculum, promote_distance=0.8)
+    return _shrink(dataclasses.replace(base, terrain=terrain, curriculum=curriculum), episode_s=2.0, edge_margin=0.4)
 
 
 class ConfigError(ValueError):
