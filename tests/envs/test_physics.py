@@ -112,3 +112,10 @@ def test_feet_carry_the_robots_weight_at_rest(knee_condim: int, max_contact_poin
     for forces in (mjx_forces, info.foot_force[0]):
         assert np.all(forces > 0.1 * weight), forces  # every foot carries some of it
         assert abs(forces.sum() - weight) < 0.05 * weight, (forces, weight)
+
+
+def test_mjx_skips_the_sensors_the_c_model_keeps(env: envs.Go1Env) -> None:
+    """No observation reads sensordata, so MJX does not compute it; viewers and the twin's C model keep them."""
+    assert env.mj_model.nsensor == 3
+    assert not env.mj_model.opt.disableflags & mjx.DisableBit.SENSOR
+    assert env.mjx_model.opt.disableflags & mjx.DisableBit.SENSOR
