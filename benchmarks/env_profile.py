@@ -172,7 +172,8 @@ def main() -> None:
     flat = jax.jit(jax.vmap(env.reset_to))(keys, jnp.zeros(n, jnp.int32), jnp.zeros(n, jnp.int32))
     per_env_row("physics, per-env models (flat)", flat)
     ps = PhysicsState(flat.data, jnp.zeros(n))
-    shared = env.mjx_model.replace(hfield_data=flat.info["hfield"][0])
+    flat_map = env._elevation(jax.tree.map(lambda x: x[0], flat.info))
+    shared = env.mjx_model.replace(hfield_data=flat_map)
     on = lambda m: jax.vmap(lambda s, a: step(s, a, m))  # noqa: E731  (one unbatched model for every env)
     record(
         "physics, one shared model",
@@ -185,7 +186,7 @@ def main() -> None:
         ("physics, condim-1 knees", "env, condim-1 knees"),
         ("physics, no contact cap", "env, no contact cap"),
     ):
-        model = built[variant].mjx_model.replace(hfield_data=flat.info["hfield"][0])
+        model = built[variant].mjx_model.replace(hfield_data=flat_map)
         d0 = mjx.make_data(model, impl="jax")
         data = jax.vmap(lambda q, d0=d0: d0.replace(qpos=q))(flat.data.qpos)
         record(

@@ -88,7 +88,10 @@ class Go1Env:
         self._data0 = data0
         p = np.asarray(t.proportions, np.float64)
         self._type_probs = p / p.sum()
-        self._bank = terrain_lib.bank(t) if t.bank_size > 0 else None
+        # With a bank an env's state names its map by a row of this table (info["map_row"]) instead of carrying
+        # the map itself (info["hfield"], 100 KB per env at the default 160 x 160): the auto-reset's select then
+        # moves an int, not every env's whole map, every step.
+        self._bank = terrain_lib.bank(t).reshape(-1, t.cells**2) if t.bank_size > 0 else None
 
     # ------------------------------------------------------------------------------------------------
     # brax Env interface
@@ -145,10 +148,17 @@ class Go1Env:
     ) -> State:
         """An episode given in full instead of sampled (the CPU evaluation's episodes, rolled out in MJX): its
         height map [cells, cells] [m], parameters, command and initial qpos. `key` drives noise and pushes;
-        `terrain_type`/`level` only shape the episode that auto-reset starts after this one ends."""
+        `terrain_type`/`level` only shape the episode that auto-reset starts after this one ends. Needs an env
+        that carries its maps (terrain.bank_size = 0): a bank env's state can only name a bank map."""
+        if self._bank is not None:
+            raise ValueError(
+                "reset_explicit needs an env built with terrain.bank_size = 0 (a bank env's state names a map of "
+                "its bank; it cannot hold a given one)"
+            )
         k_ep, k_next = jax.random.split(key)
         k_map, _, _, _, k_push, k_noise = jax.random.split(k_ep, 6)
-        episode = self._episode(heights, dr, command, qpos, terrain_type, level, k_map, k_push, k_noise)
+        terrain = {"hfield": terrain_lib.to_elevation(heights, self.cfg.terrain.max_height).reshape(-1)}
+        episode = self._episode(heights, terrain, dr, command, qpos, terrain_type, level, k_map, k_push, k_noise)
         return self._first_state(k_next, *episode)
 
     def _first_state(
@@ -171,7 +181,8 @@ class Go1Env:
         """qpos, qvel, per-episode info and first observation of a new episode (no physics needed)."""
         cfg = self.cfg
         k_map, k_dr, k_cmd, k_yaw, k_push, k_noise = jax.random.split(key, 6)
-        heights = self._map(k_map, terrain_type, level)
+        terrain = self._new_map(k_map, terrain_type, level)
+        heights = self._heights(terrain)
         dr = randomize.sample(cfg.randomization, k_dr)
         yaw = jax.random.uniform(k_yaw, (), minval=-jnp.pi, maxval=jnp.pi)
         quat = jnp.array([jnp.cos(0.5 * yaw), 0.0, 0.0, jnp.sin(0.5 * yaw)])
@@ -180,11 +191,12 @@ class Go1Env:
         )
         qpos = jnp.concatenate([jnp.stack([0.0, 0.0, z0]), quat, jnp.asarray(self.default_pose)])
         cmd = commands_lib.steer(cfg.commands, commands_lib.sample(cfg.commands, k_cmd), yaw)
-        return self._episode(heights, dr, cmd, qpos, terrain_type, level, k_map, k_push, k_noise)
+        return self._episode(heights, terrain, dr, cmd, qpos, terrain_type, level, k_map, k_push, k_noise)
 
     def _episode(
         self,
         heights: jax.Array,
+        terrain: dict[str, jax.Array],
         dr: randomize.DRParams,
         cmd: commands_lib.Command,
         qpos: jax.Array,
@@ -194,16 +206,16 @@ class Go1Env:
         k_push: jax.Array,
         k_noise: jax.Array,
     ) -> tuple[jax.Array, jax.Array, dict[str, Any], dict[str, jax.Array]]:
-        """qpos, qvel, info and first observation of an episode whose map, parameters and command are given."""
-        cfg = self.cfg
+        """qpos, qvel, info and first observation of an episode whose map (as `heights` [m] and as the info entry
+        `terrain` that names it, see `_new_map`), parameters and command are given."""
         qvel = jnp.zeros(self.mj_model.nv)
         zeros4, zeros12 = jnp.zeros(4), jnp.zeros(robot.NUM_JOINTS)
         info: dict[str, Any] = {
             "step": jnp.int32(0),
             "terrain_type": terrain_type,
             "terrain_level": level,
-            "hfield": terrain_lib.to_elevation(heights, cfg.terrain.max_height).reshape(-1),
-            "map_key": k_map,  # the map is a pure function of (map_key, type, level): checkpoints store the key
+            **terrain,
+            "map_key": k_map,  # a generated map is a pure function of (map_key, type, level): checkpoints store it
             "dr": dr,
             "command": cmd,
             "last_action": zeros12,
@@ -360,8 +372,9 @@ class Go1Env:
     def essential_state(self, state: State) -> dict[str, Any]:
         """What `restore_state` needs to continue a (batched) state exactly: no height maps, no derived data.
 
-        Height maps are recomputed from (map_key, terrain_type, terrain_level); of mjx.Data only the fields
-        the next step reads are kept. About 1 KB per env instead of ~100 KB.
+        Carried height maps (terrain.bank_size = 0) are recomputed from (map_key, terrain_type, terrain_level);
+        bank maps are named by their row anyway; of mjx.Data only the fields the next step reads are kept. About
+        1 KB per env instead of ~100 KB.
         """
         # terminal_obs is an output of step, never read by the next one.
         info = {k: v for k, v in state.info.items() if k not in ("hfield", "terminal_obs")}
@@ -370,12 +383,11 @@ class Go1Env:
 
     def restore_state(self, saved: dict[str, Any]) -> State:
         """Inverse of `essential_state` (batched; jit it)."""
-        t = self.cfg.terrain
         info = dict(saved["info"])
-        heights = jax.vmap(self._map)(info["map_key"], info["terrain_type"], info["terrain_level"])
-        info["hfield"] = terrain_lib.to_elevation(heights, t.max_height).reshape(heights.shape[0], -1)
+        if self._bank is None:
+            info.update(jax.vmap(self._new_map)(info["map_key"], info["terrain_type"], info["terrain_level"]))
         info["terminal_obs"] = saved["obs"]
-        n = heights.shape[0]
+        n = saved["reward"].shape[0]
         data0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n, *jnp.shape(x))), self._data0)
         data = data0.replace(**saved["data"])
         metrics = {name: jnp.zeros(n) for name in self._metric_names()}
@@ -386,24 +398,36 @@ class Go1Env:
     # ------------------------------------------------------------------------------------------------
     # Pieces
 
-    def _map(self, key: jax.Array, terrain_type: jax.Array, level: jax.Array) -> jax.Array:
-        """A new episode's height map [cells, cells] [m]: a pure function of (key, type, level), drawn from the
-        map bank (or generated, with terrain.bank_size = 0)."""
+    def _new_map(self, key: jax.Array, terrain_type: jax.Array, level: jax.Array) -> dict[str, jax.Array]:
+        """A new episode's map, as the info entry that names it: a pure function of (key, type, level).
+
+        With a bank, {"map_row": row of the bank} (a uniform draw among the bank_size maps of (type, level));
+        with terrain.bank_size = 0, {"hfield": a freshly generated map's elevations [cells * cells]}.
+        """
         t = self.cfg.terrain
         if self._bank is None:
-            return terrain_lib.generate(t, key, terrain_type, level)
-        elevation = self._bank[terrain_type, level, jax.random.randint(key, (), 0, t.bank_size)]
-        return terrain_lib.from_elevation(elevation.reshape(t.cells, t.cells), t.max_height)
+            heights = terrain_lib.generate(t, key, terrain_type, level)
+            return {"hfield": terrain_lib.to_elevation(heights, t.max_height).reshape(-1)}
+        index = jax.random.randint(key, (), 0, t.bank_size)
+        return {"map_row": ((terrain_type * t.num_levels + level) * t.bank_size + index).astype(jnp.int32)}
+
+    def _elevation(self, info: dict[str, Any]) -> jax.Array:
+        """The env's MuJoCo hfield elevations [cells * cells] (from its bank row or the map it carries)."""
+        return info["hfield"] if self._bank is None else self._bank[info["map_row"]]
 
     def _heights(self, info: dict[str, Any]) -> jax.Array:
         """The env's terrain heights [m], [cells, cells]."""
         t = self.cfg.terrain
-        return terrain_lib.from_elevation(info["hfield"].reshape(t.cells, t.cells), t.max_height)
+        return terrain_lib.from_elevation(self._elevation(info).reshape(t.cells, t.cells), t.max_height)
+
+    def terrain_heights(self, state: State) -> jax.Array:
+        """Terrain heights [m] of a batch of states, [batch, cells, cells] (for tests, plots and the CPU twin)."""
+        return jax.vmap(self._heights)(state.info)
 
     def _model(self, info: dict[str, Any]) -> mjx.Model:
         """The env's own model: its terrain map and randomized physical parameters."""
         fields = self.fields.randomized(jnp, info["dr"])
-        return self.mjx_model.replace(hfield_data=info["hfield"], **fields)
+        return self.mjx_model.replace(hfield_data=self._elevation(info), **fields)
 
     def _push(self, key: jax.Array, info: dict[str, Any]) -> tuple[jax.Array, jax.Array, jax.Array]:
         """Force on the trunk this step (world frame) and the updated push schedule."""

@@ -27,9 +27,14 @@ from envs.go1_env import Go1Env
 
 
 def mjx_config(cfg: EnvConfig, nominal: bool) -> EnvConfig:
-    """The evaluation's env: nominal if asked, and commands never resampled within an episode."""
+    """The evaluation's env: nominal if asked, commands never resampled within an episode, and maps carried in
+    the state (terrain.bank_size = 0: the episodes bring their own maps, which no bank holds)."""
     cfg = evaluation.nominal_config(cfg) if nominal else cfg
-    return dataclasses.replace(cfg, commands=dataclasses.replace(cfg.commands, resample_s=2 * cfg.episode_s))
+    return dataclasses.replace(
+        cfg,
+        commands=dataclasses.replace(cfg.commands, resample_s=2 * cfg.episode_s),
+        terrain=dataclasses.replace(cfg.terrain, bank_size=0),
+    )
 
 
 class MjxSuite:

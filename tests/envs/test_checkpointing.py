@@ -14,7 +14,7 @@ pytestmark = pytest.mark.slow
 def test_restored_state_steps_identically(env: envs.Go1Env, batched: dict, rollout: dict) -> None:
     state = rollout["states"][60]
     restored = jax.jit(env.restore_state)(env.essential_state(state))
-    np.testing.assert_array_equal(np.asarray(restored.info["hfield"]), np.asarray(state.info["hfield"]))
+    np.testing.assert_array_equal(np.asarray(env.terrain_heights(restored)), np.asarray(env.terrain_heights(state)))
     action = jax.random.uniform(jax.random.PRNGKey(7), (state.obs["proprio"].shape[0], env.action_size))
     a, b = batched["step"](state, action), batched["step"](restored, action)
     for x, y in zip(

@@ -58,13 +58,10 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
     step = jax.jit(jax.vmap(env.step))
     actions = 0.5 * np.asarray(jax.random.normal(jax.random.PRNGKey(6), (10, NUM_ENVS, env.action_size)))
     twin = MujocoTwin(cfg, NUM_ENVS)
-    t = cfg.terrain
     errs = []
     for seed in (5, 7):
         state = reset_to(jax.random.split(jax.random.PRNGKey(seed), NUM_ENVS), types, jnp.full(NUM_ENVS, 3, jnp.int32))
-        heights = envs.terrain.from_elevation(
-            np.asarray(state.info["hfield"]).reshape(NUM_ENVS, t.cells, t.cells), t.max_height
-        )
+        heights = np.asarray(env.terrain_heights(state))
         dr = [jax.tree.map(lambda x, b=b: np.asarray(x)[b], state.info["dr"]) for b in range(NUM_ENVS)]
         reset_args = (heights, dr, np.asarray(state.data.qpos, np.float64), np.asarray(state.info["command"].value))
         obs = twin.reset(*reset_args)

@@ -119,16 +119,20 @@ def test_model_has_the_terrain_grid() -> None:
 
 
 def test_resets_draw_their_maps_from_the_bank(env: envs.Go1Env, rollout: dict) -> None:
-    """Every reset's map is one of the bank's maps for its (type, level); the bank's maps are the generator's,
-    distinct within a (type, level); bank_size = 0 generates instead."""
+    """Every reset's map is one of the bank's maps for its (type, level), named by its row (the state carries
+    no map); the bank's maps are the generator's, distinct within a (type, level); bank_size = 0 generates and
+    carries the map instead."""
     t = env.cfg.terrain
-    bank = np.asarray(env._bank)
-    assert bank.shape == (len(terrain.TERRAIN_NAMES), t.num_levels, t.bank_size, t.cells**2)
-    first = rollout["first"].info
-    for e in range(first["hfield"].shape[0]):
-        candidates = bank[int(first["terrain_type"][e]), int(first["terrain_level"][e])]
-        err = np.abs(candidates - np.asarray(first["hfield"][e])[None]).max(axis=1)
-        assert err.min() < 1e-6
+    types = len(terrain.TERRAIN_NAMES)
+    bank = np.asarray(env._bank).reshape(types, t.num_levels, t.bank_size, t.cells**2)
+    first = rollout["first"]
+    assert "hfield" not in first.info
+    heights = np.asarray(env.terrain_heights(first))
+    for e in range(heights.shape[0]):
+        ttype, level = int(first.info["terrain_type"][e]), int(first.info["terrain_level"][e])
+        assert int(first.info["map_row"][e]) // t.bank_size == ttype * t.num_levels + level
+        elevation = terrain.to_elevation(heights[e], t.max_height).ravel()
+        assert np.abs(bank[ttype, level] - elevation[None]).max(axis=1).min() < 1e-6
     key = jax.random.fold_in(jax.random.fold_in(jax.random.fold_in(jax.random.PRNGKey(t.bank_seed), 1), 7), 3)
     expected = terrain.to_elevation(terrain.generate(t, key, jnp.int32(1), jnp.int32(7)), t.max_height)
     np.testing.assert_allclose(bank[1, 7, 3], np.asarray(expected).ravel(), atol=1e-6)
@@ -137,6 +141,6 @@ def test_resets_draw_their_maps_from_the_bank(env: envs.Go1Env, rollout: dict) -
     fresh = envs.Go1Env(dataclasses.replace(env.cfg, terrain=dataclasses.replace(t, bank_size=0)))
     k = jax.random.PRNGKey(5)
     np.testing.assert_array_equal(
-        np.asarray(fresh._map(k, jnp.int32(1), jnp.int32(7))),
-        np.asarray(terrain.generate(t, k, jnp.int32(1), jnp.int32(7))),
+        np.asarray(fresh._new_map(k, jnp.int32(1), jnp.int32(7))["hfield"]),
+        np.asarray(terrain.to_elevation(terrain.generate(t, k, jnp.int32(1), jnp.int32(7)), t.max_height)).ravel(),
     )
