@@ -4,15 +4,17 @@ The env profile (env_profile.py) shows the physics is most of an env step on the
 Every row runs on the default env's own states (the terrain mix, after `--warmup` control steps of random
 actions, so feet and knees touch the ground as they do in training) with each env's own model (map and DR).
 
-Rows (each a jitted `lax.scan` of `unroll` control steps = `substeps` x the timed function, median of 3 calls,
+Rows (each a jitted loop of `unroll` control steps = `substeps` x the timed function, median of 3 calls,
 reported in microseconds per env per control step):
   through <stage>      MJX's `step` cut after <stage> (kinematics, com_pos, crb, factor_m, collision,
                        make_constraint, ..., solve, sensors, euler). A cut pipeline would be dead code or loop-
                        invariant, so every floating output of the cut is summed into the next state's qpos and
                        qvel (a constant extra cost in every cut row); the step from one row to the next prices
                        the stage. The last row is the full `mjx.step`.
-  step, <variant>      the full `mjx.step` with one option changed: sensors off (the env reads no sensor, see
-                       envs.Go1Env), 1 Newton iteration, the CG solver at 2/4 iterations.
+  step, as configured  the full `mjx.step` of the env's model
+  step, <variant>      the same with one option changed: sensors on (the env turns them off: it reads
+                       no sensor, see envs.Go1Env), 1 Newton iteration, 1 or 2 line-search iterations, the CG
+                       solver at 2/4 iterations.
 
 Usage: python benchmarks/physics_profile.py --num-envs 8192 --unroll 20          # GPU
        python benchmarks/physics_profile.py --num-envs 8192 --cuts               # GPU, the option variants only
@@ -132,8 +134,9 @@ def main() -> None:
     variants = {
         "step, as configured": {},
         "step, sensors on": {"disableflags": base.disableflags & ~mjx.DisableBit.SENSOR},
-        "step, sensors off": {"disableflags": base.disableflags | mjx.DisableBit.SENSOR},
         "step, 1 Newton iteration": {"iterations": 1},
+        "step, 2 line-search iterations": {"ls_iterations": 2},
+        "step, 1 line-search iteration": {"ls_iterations": 1},
         "step, CG, 2 iterations": {"solver": mjx.SolverType.CG, "iterations": 2},
         "step, CG, 4 iterations": {"solver": mjx.SolverType.CG, "iterations": 4},
     }
