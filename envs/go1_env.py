@@ -89,7 +89,7 @@ class Go1Env:
         p = np.asarray(t.proportions, np.float64)
         self._type_probs = p / p.sum()
         # With a bank an env's state names its map by a row of this table (info["map_row"]) instead of carrying
-        # the map itself (info["hfield"], 100 KB per env at the default 160 x 160): the auto-reset's select then
+        # the map itself (info["hfield"], 100 KB per env at the default 161 x 161): the auto-reset's select then
         # moves an int, not every env's whole map, every step.
         self._bank = terrain_lib.bank(t).reshape(-1, t.cells**2) if t.bank_size > 0 else None
 
