@@ -112,6 +112,10 @@ def main() -> None:
     )
     parser.add_argument("--out", type=pathlib.Path, default=None)
     args = parser.parse_args()
+    names = [name for name, _ in STAGES]
+    unknown = set(args.cuts) - set(names)
+    if unknown:
+        parser.error(f"unknown stage(s) {sorted(unknown)}; choose from {names}")
     n, device = args.num_envs, jax.devices()[0].device_kind
     env = envs.Go1Env(envs.rough())
     substeps = env.cfg.substeps
@@ -128,6 +132,8 @@ def main() -> None:
         row.update(env_steps_per_s=round(1e6 / us), substeps=substeps, device=device)
         print(json.dumps(row), flush=True)
         rows.append(row)
+        if args.out:  # after every row: a run cut short by a time limit keeps what it measured
+            args.out.write_text(json.dumps(rows, indent=1))
 
     timed = lambda fn: us_per_env_step(fn, data, models, substeps, args.unroll, n)  # noqa: E731
     base = env.mjx_model.opt
@@ -142,15 +148,9 @@ def main() -> None:
     }
     for label, change in variants.items():
         record(label, *timed(lambda m, d, c=change: mjx.step(m.replace(opt=m.opt.replace(**c)), d)))
-    names = [name for name, _ in STAGES]
-    unknown = set(args.cuts) - set(names)
-    if unknown:
-        parser.error(f"unknown stage(s) {sorted(unknown)}; choose from {names}")
     for k, name in enumerate(names, start=1):
         if name in args.cuts:
             record(f"through {name}", *timed(cut_step(k)))
-    if args.out:
-        args.out.write_text(json.dumps(rows, indent=1))
     print("\n| row | us per env step | env-steps/s | compile [s] |\n|---|---|---|---|")
     for r in rows:
         print(f"| {r['row']} | {r['us_per_env_step']:.3f} | {r['env_steps_per_s']:,} | {r['compile_s']} |")
