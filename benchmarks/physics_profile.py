@@ -18,6 +18,7 @@ reported in microseconds per env per control step):
 
 Usage: python benchmarks/physics_profile.py --num-envs 8192 --unroll 20          # GPU
        python benchmarks/physics_profile.py --num-envs 8192 --cuts               # GPU, the option variants only
+       python benchmarks/physics_profile.py --cuts --variants "as configured" "1 line-search iteration"
        JAX_PLATFORMS=cpu python benchmarks/physics_profile.py --num-envs 64 --unroll 5
 """
 
@@ -57,6 +58,18 @@ STAGES = (
     ("solve", solver.solve),
     ("sensor_acc", sensor.sensor_acc),
     ("euler", forward.euler),
+)
+
+
+# The solver variants' labels (after "step, "), checked before the slow env build.
+VARIANTS = (
+    "as configured",
+    "sensors on",
+    "1 Newton iteration",
+    "2 line-search iterations",
+    "1 line-search iteration",
+    "CG, 2 iterations",
+    "CG, 4 iterations",
 )
 
 
@@ -110,12 +123,22 @@ def main() -> None:
         default=[name for name, _ in STAGES],
         help="stages to cut after (default: every one; none: only the option variants)",
     )
+    parser.add_argument(
+        "--variants",
+        nargs="*",
+        default=None,
+        help="solver variants to time, by label after 'step, ' (default: all; e.g. 'as configured' "
+        "'1 line-search iteration')",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=None)
     args = parser.parse_args()
     names = [name for name, _ in STAGES]
     unknown = set(args.cuts) - set(names)
     if unknown:
         parser.error(f"unknown stage(s) {sorted(unknown)}; choose from {names}")
+    unknown = set(args.variants or ()) - set(VARIANTS)
+    if unknown:
+        parser.error(f"unknown variant(s) {sorted(unknown)}; choose from {list(VARIANTS)}")
     n, device = args.num_envs, jax.devices()[0].device_kind
     env = envs.Go1Env(envs.rough())
     substeps = env.cfg.substeps
@@ -146,6 +169,9 @@ def main() -> None:
         "step, CG, 2 iterations": {"solver": mjx.SolverType.CG, "iterations": 2},
         "step, CG, 4 iterations": {"solver": mjx.SolverType.CG, "iterations": 4},
     }
+    if args.variants is not None:
+        variants = {label: change for label, change in variants.items() if label[len("step, ") :] in args.variants}
+    assert {label[len("step, ") :] for label in variants} <= set(VARIANTS), "VARIANTS is out of date"
     for label, change in variants.items():
         record(label, *timed(lambda m, d, c=change: mjx.step(m.replace(opt=m.opt.replace(**c)), d)))
     for k, name in enumerate(names, start=1):
