@@ -13,7 +13,7 @@ brax 0.14.2 calls `jax.device_put_replicated`, removed in jax 0.10: restored fro
 benchmark only.
 
 Usage: python benchmarks/teacher_throughput.py [--updates 20] [--baseline-steps 40000000]
-       [--physics 0.005,3 0.01,1 0.01,1,8]
+       [--physics 0.005,3 0.01,1 0.01,1,8] [--epochs 5 0]
 """
 
 from __future__ import annotations
@@ -33,9 +33,13 @@ sys.path[:0] = [
 ]  # + the repo root (no install needed)
 
 
-def ours(updates: int, num_envs: int, physics: tuple[float, int, int | None] | None = None) -> dict:
+def ours(
+    updates: int, num_envs: int, physics: tuple[float, int, int | None] | None = None, epochs: int | None = None
+) -> dict:
     """Our PPO at the default TeacherRun, with `num_envs` envs (0: the default) and `physics` = (timestep,
-    knee_condim, max_contact_points or None for the config's) (None: the default PhysicsConfig)."""
+    knee_condim, max_contact_points or None for the config's) (None: the default PhysicsConfig), and `epochs`
+    passes of SGD per batch (None: the config's; 0: none, so the update is the rollout, GAE and the normalizer:
+    the difference of the two rates prices the SGD)."""
     import dataclasses
 
     import envs
@@ -51,6 +55,8 @@ def ours(updates: int, num_envs: int, physics: tuple[float, int, int | None] | N
         p = dataclasses.replace(run.env.physics, timestep=ts, knee_condim=condim, max_contact_points=mcp)
         run = dataclasses.replace(run, env=dataclasses.replace(run.env, physics=p))
     run = validate(run)
+    if epochs is not None:  # after validate, which (rightly, for training) asks for at least one epoch
+        run = dataclasses.replace(run, ppo=dataclasses.replace(run.ppo, num_epochs=epochs))
     env = envs.Go1Env(run.env)
     init, update = make_train(env, run)
     t0 = time.perf_counter()
@@ -71,6 +77,7 @@ def ours(updates: int, num_envs: int, physics: tuple[float, int, int | None] | N
         "timestep": run.env.physics.timestep,
         "knee_condim": run.env.physics.knee_condim,
         "max_contact_points": run.env.physics.max_contact_points,
+        "num_epochs": run.ppo.num_epochs,
         "env_steps_per_s": round(updates * run.batch_size / dt),
         "compile_and_2_updates_s": round(compile_s, 1),
     }
@@ -153,8 +160,17 @@ def main() -> None:
         help='ours at each "TIMESTEP,KNEE_CONDIM[,MAX_CONTACT_POINTS]" physics (e.g. 0.005,3 0.01,1,8; default: '
         "the config's; without MAX_CONTACT_POINTS the config's, 0 = no limit)",
     )
+    parser.add_argument(
+        "--epochs",
+        type=int,
+        nargs="+",
+        default=[None],
+        help="ours at each number of SGD epochs per batch (default: the config's; 0: rollout + GAE only)",
+    )
     parser.add_argument("--out", type=pathlib.Path, default=None, help="write all rows as JSON here")
     args = parser.parse_args()
+    if any(e is not None and e < 0 for e in args.epochs):
+        parser.error(f"--epochs must be >= 0, got {args.epochs}")
     try:  # parse every variant before the first one spends minutes compiling and training
         variants = [_physics(v) if v else None for v in args.physics]
     except ValueError:  # _physics raises it for a wrong field count too
@@ -164,22 +180,24 @@ def main() -> None:
         ) from None
     rows = []
     for physics in variants:
-        rows.append(ours(args.updates, args.num_envs, physics))
-        print(json.dumps(rows[-1]), flush=True)
+        for epochs in args.epochs:
+            rows.append(ours(args.updates, args.num_envs, physics, epochs))
+            print(json.dumps(rows[-1]), flush=True)
     if args.baseline_steps:
         rows.append(playground(args.baseline_steps, args.baseline_envs))
         print(json.dumps(rows[-1]), flush=True)
         for r in rows[:-1]:
             r["ratio_ours_over_playground"] = round(r["env_steps_per_s"] / rows[-1]["env_steps_per_s"], 2)
     device = jax.devices()[0].device_kind
-    print(f"\ndevice: {device}\n| system | physics | envs | env-steps/s | ratio |\n|---|---|---|---|---|")
+    print(f"\ndevice: {device}\n| system | physics | envs | epochs | env-steps/s | ratio |\n|---|---|---|---|---|---|")
     for r in rows:
         physics = "Playground's"
         if "timestep" in r:
             cap = f", max {r['max_contact_points']} contacts per condim" if r["max_contact_points"] else ""
             physics = f"{1e3 * r['timestep']:g} ms, knee condim {r['knee_condim']}{cap}"
         ratio = r.get("ratio_ours_over_playground", "")
-        print(f"| {r['system']} | {physics} | {r['num_envs']} | {r['env_steps_per_s']:,} | {ratio} |")
+        epochs = r.get("num_epochs", 4)  # Playground's num_updates_per_batch
+        print(f"| {r['system']} | {physics} | {r['num_envs']} | {epochs} | {r['env_steps_per_s']:,} | {ratio} |")
     if args.out:
         args.out.write_text(json.dumps(rows, indent=1))
 

@@ -54,13 +54,7 @@ class Go1Env:
         self.cfg = validate(cfg)
         t = cfg.terrain
         self.mj_model = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
-        # No observation reads sensordata (they come from qpos, qvel and the contact solution), so MJX skips the
-        # MJCF's sensors, kept for viewers and plain-MuJoCo users: its accelerometer alone is one more RNE pass
-        # with every contact force, each substep (benchmarks/physics_profile.py prices it).
-        mjx_model = mjx.put_model(self.mj_model, impl="jax")
-        self.mjx_model = mjx_model.replace(
-            opt=mjx_model.opt.replace(disableflags=mjx_model.opt.disableflags | mjx.DisableBit.SENSOR)
-        )
+        self.mjx_model = robot.to_mjx(self.mj_model)  # (sensors off: no observation reads them)
         if self.mj_model.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
             raise ValueError("foot forces are decoded for pyramidal friction cones; set cone='pyramidal'")
         self.fields = randomize.ModelFields(self.mj_model)

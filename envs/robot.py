@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from mujoco import mjx
 
 ASSET = pathlib.Path(__file__).parent / "assets" / "go1.xml"
 
@@ -122,6 +123,16 @@ def build_model(physics: PhysicsConfig, map_cells: int, half_extent: float, max_
     model.actuator_biasprm[:, 1] = -physics.kp
     model.actuator_biasprm[:, 2] = -physics.kd
     return model
+
+
+def to_mjx(model: mujoco.MjModel) -> mjx.Model:
+    """The MJX model every MJX simulation here runs (the env, the settling test): MuJoCo's JAX implementation
+    with the sensors off. No observation reads sensordata (they come from qpos, qvel and the contact solution),
+    so MJX skips the MJCF's sensors, kept for viewers and plain-MuJoCo users: its accelerometer alone is one more
+    RNE pass with every contact force, each substep (benchmarks/physics_profile.py prices it).
+    """
+    mx = mjx.put_model(model, impl="jax")
+    return mx.replace(opt=mx.opt.replace(disableflags=mx.opt.disableflags | mjx.DisableBit.SENSOR))
 
 
 def default_pose(model: mujoco.MjModel) -> np.ndarray:

@@ -104,7 +104,7 @@ def mjx_drops(
     """MJX with cfg.physics, all cases in one vmapped, jitted call: final qpos [n, nq] and max trunk z [n]."""
     t = cfg.terrain
     model = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
-    mx = mjx.put_model(model, impl="jax")
+    mx = robot.to_mjx(model)  # the env's MJX model
     hfields, qpos0 = [], []
     for case in cases:
         heights = heights_for(cfg, case)
