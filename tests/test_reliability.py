@@ -329,7 +329,10 @@ def test_student_resume_gives_the_uninterrupted_parameters(
         d = dataclasses.replace(base.dagger, iterations=iterations, score_batch=score_batch)
         dagger.run(dataclasses.replace(base, run_dir=str(tmp_path / name), dagger=d, resume=resume))
 
-    run("straight", 3, score_batch=1)
+    # Both runs score iterates 1, 2 in one rollout and 3, 4 in another, so each iterate's score must match
+    # exactly. (Scored alone instead, an iterate's chaotic rollout can drift by a percent from the same rollout
+    # batched with another: the vmapped program's floating-point order differs, and on some CPUs that showed.)
+    run("straight", 3, score_batch=2)
     run("resumed", 2, score_batch=2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
     # As if a run had saved iterate 4 and died before its resume state: resume must write iterate 4 anew.
     shutil.copytree(tmp_path / "resumed" / "iterate_001", tmp_path / "resumed" / "iterate_004")
@@ -344,7 +347,7 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     b = student_ckpt.load_student(tmp_path / "resumed" / "final").params
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
-    # Batched scoring gives each iterate the score of its own rollout, the one unbatched scoring gives it.
+    # Batched scoring gives each iterate the score of its own rollout, also when a resume rescored it.
     for name in ("straight", "resumed"):
         rows = list(csv.DictReader((tmp_path / name / "metrics.csv").read_text().splitlines()))
         scores = [float(r["task/reward_per_step"]) for r in rows]
@@ -352,4 +355,4 @@ def test_student_resume_gives_the_uninterrupted_parameters(
         assert scores == [m["task/reward_per_step"] for m in saved]  # the iterates' metrics.json have them too
         if name == "straight":
             straight = scores
-    np.testing.assert_allclose(scores, straight, rtol=1e-4, atol=1e-6)
+    np.testing.assert_allclose(scores, straight, rtol=1e-5, atol=1e-7)
