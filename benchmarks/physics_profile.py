@@ -61,16 +61,16 @@ STAGES = (
 )
 
 
-# The solver variants' labels (after "step, "), checked before the slow env build.
-VARIANTS = (
-    "as configured",
-    "sensors on",
-    "1 Newton iteration",
-    "2 line-search iterations",
-    "1 line-search iteration",
-    "CG, 2 iterations",
-    "CG, 4 iterations",
-)
+# Solver variants: label (the row is "step, <label>") -> the option changes, from the env's own options.
+VARIANTS = {
+    "as configured": lambda opt: {},
+    "sensors on": lambda opt: {"disableflags": opt.disableflags & ~mjx.DisableBit.SENSOR},
+    "1 Newton iteration": lambda opt: {"iterations": 1},
+    "2 line-search iterations": lambda opt: {"ls_iterations": 2},
+    "1 line-search iteration": lambda opt: {"ls_iterations": 1},
+    "CG, 2 iterations": lambda opt: {"solver": mjx.SolverType.CG, "iterations": 2},
+    "CG, 4 iterations": lambda opt: {"solver": mjx.SolverType.CG, "iterations": 4},
+}
 
 
 def cut_step(k: int):
@@ -159,21 +159,9 @@ def main() -> None:
             args.out.write_text(json.dumps(rows, indent=1))
 
     timed = lambda fn: us_per_env_step(fn, data, models, substeps, args.unroll, n)  # noqa: E731
-    base = env.mjx_model.opt
-    variants = {
-        "step, as configured": {},
-        "step, sensors on": {"disableflags": base.disableflags & ~mjx.DisableBit.SENSOR},
-        "step, 1 Newton iteration": {"iterations": 1},
-        "step, 2 line-search iterations": {"ls_iterations": 2},
-        "step, 1 line-search iteration": {"ls_iterations": 1},
-        "step, CG, 2 iterations": {"solver": mjx.SolverType.CG, "iterations": 2},
-        "step, CG, 4 iterations": {"solver": mjx.SolverType.CG, "iterations": 4},
-    }
-    if args.variants is not None:
-        variants = {label: change for label, change in variants.items() if label[len("step, ") :] in args.variants}
-    assert {label[len("step, ") :] for label in variants} <= set(VARIANTS), "VARIANTS is out of date"
-    for label, change in variants.items():
-        record(label, *timed(lambda m, d, c=change: mjx.step(m.replace(opt=m.opt.replace(**c)), d)))
+    for label in VARIANTS if args.variants is None else [v for v in VARIANTS if v in args.variants]:
+        change = VARIANTS[label](env.mjx_model.opt)
+        record(f"step, {label}", *timed(lambda m, d, c=change: mjx.step(m.replace(opt=m.opt.replace(**c)), d)))
     for k, name in enumerate(names, start=1):
         if name in args.cuts:
             record(f"through {name}", *timed(cut_step(k)))

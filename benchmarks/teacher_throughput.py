@@ -132,6 +132,7 @@ def playground(num_timesteps: int, num_envs: int) -> dict:
     (s0, w0, _), (s1, w1, brax_sps) = reports[-2], reports[-1]
     return {
         "system": "playground Go1JoystickRoughTerrain brax PPO (impl=jax)",
+        "num_epochs": 4,  # num_updates_per_batch above
         "num_envs": num_envs,
         "env_steps_per_s": round((s1 - s0) / (w1 - w0)),
         "brax_reported_sps": round(brax_sps),
@@ -196,8 +197,8 @@ def main() -> None:
             cap = f", max {r['max_contact_points']} contacts per condim" if r["max_contact_points"] else ""
             physics = f"{1e3 * r['timestep']:g} ms, knee condim {r['knee_condim']}{cap}"
         ratio = r.get("ratio_ours_over_playground", "")
-        epochs = r.get("num_epochs", 4)  # Playground's num_updates_per_batch
-        print(f"| {r['system']} | {physics} | {r['num_envs']} | {epochs} | {r['env_steps_per_s']:,} | {ratio} |")
+        cells = (r["system"], physics, r["num_envs"], r["num_epochs"], f"{r['env_steps_per_s']:,}", ratio)
+        print("| " + " | ".join(map(str, cells)) + " |")
     if args.out:
         args.out.write_text(json.dumps(rows, indent=1))
 
