@@ -24,10 +24,12 @@ from envs.twin import MujocoTwin
 GRAVITY = 9.81
 
 
-def tour(level: int = 5, mjx_envs: int = 4, mjx_steps: int = 50, stand_s: float = 2.0) -> None:
-    """Run both parts and print their tables."""
+def tour(
+    cfg: envs.EnvConfig | None = None, level: int = 5, mjx_envs: int = 4, mjx_steps: int = 50, stand_s: float = 2.0
+) -> None:
+    """Run both parts in `cfg`'s env (default: the rough-terrain training env) and print their tables."""
     console = Console()
-    cfg = envs.rough()
+    cfg = envs.rough() if cfg is None else cfg
     _mjx_part(console, cfg, level, mjx_envs, mjx_steps)
     _twin_part(console, cfg, stand_s)
 

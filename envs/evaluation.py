@@ -161,6 +161,7 @@ class _Runner:
             start_qpos(cfg, episodes, heights, twin.home_qpos),
             tally.cmd,
             seeds=[ep.seed for ep in episodes],
+            heading=np.where(hold, 0.0, np.nan),
         )
         first = np.ones(n, bool)
         pushes = _Pushes(cfg, [30_000 + ep.seed for ep in episodes], enabled=not self.nominal)
@@ -168,10 +169,6 @@ class _Runner:
             actions = np.asarray(self.policy(obs, first), np.float32)
             first[:] = False
             pushes.apply(twin, t)
-            if hold.any():
-                yaw_rate = twin.command[:, 2].copy()
-                twin.steer_heading(np.zeros(n))
-                twin.command[~hold, 2] = yaw_rate[~hold]
             obs, info = twin.step(actions, tally.alive)
             tally.add(twin.qpos, twin.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
             if not tally.alive.any():
@@ -588,7 +585,8 @@ def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str,
     qpos[0, 2] += terrain_lib.height_at(
         np, heights[0], ep.start[0], ep.start[1], cfg.terrain.half_extent, cfg.terrain.cell
     )
-    obs = twin.reset(heights, [_episode_dr(cfg, ep, nominal)], qpos, np.array([COMMANDS[ep.command]]))
+    hold = np.array([0.0 if HEADING_HOLD[ep.command] else np.nan])
+    obs = twin.reset(heights, [_episode_dr(cfg, ep, nominal)], qpos, np.array([COMMANDS[ep.command]]), heading=hold)
     try:  # created after reset: the renderer uploads the height field it finds in the model
         renderer = mujoco.Renderer(twin.models[0], height=360, width=640)
     except Exception as e:  # no OpenGL context: GLFW, EGL and OSMesa fail in different ways
@@ -599,8 +597,6 @@ def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str,
     policy = factory()
     frames, first = [], np.ones(1, bool)
     for t in range(cfg.episode_steps):
-        if HEADING_HOLD[ep.command]:
-            twin.steer_heading(np.zeros(1))
         obs, info = twin.step(np.asarray(policy(obs, first)))
         first[:] = False
         if t % 2 == 0:

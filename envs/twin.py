@@ -80,9 +80,12 @@ class MujocoTwin:
         qpos: np.ndarray,
         command: np.ndarray,
         seeds: list[int] | None = None,
+        heading: np.ndarray | None = None,
     ) -> dict[str, np.ndarray]:
         """Start every env's episode: maps [E, cells, cells] [m], parameters (numpy leaves), qpos [E, nq],
-        commands [E, 3]; `seeds` drive each env's observation noise. Returns the first observations."""
+        commands [E, 3]; `seeds` drive each env's observation noise; `heading` [E] holds env i's yaw at
+        heading[i] [rad] (NaN: the command's own yaw rate), as the MJX env's heading mode does. Returns the first
+        observations."""
         t = self.cfg.terrain
         heights = np.asarray(heights, np.float32).reshape(self.num_envs, *np.shape(heights)[-2:])
         if heights.shape[1:] != (t.cells, t.cells):
@@ -97,6 +100,8 @@ class MujocoTwin:
             d.qpos[:] = q
             d.ctrl[:] = self.default_pose
         self.command = np.array(command, np.float32).reshape(self.num_envs, 3)
+        self.heading = np.full(self.num_envs, np.nan) if heading is None else np.asarray(heading, float)
+        self._steer()
         self.last_action[:] = 0.0
         self.push_world[:] = 0.0
         self.foot_force[:] = 0.0
@@ -107,12 +112,16 @@ class MujocoTwin:
         """External force on env i's trunk [N] (world frame), applied from the next step on."""
         self.push_world[i] = force_world
 
-    def steer_heading(self, headings: np.ndarray) -> None:
-        """Yaw-rate commands from heading targets [E], as the MJX env's heading mode does (envs/commands.py)."""
-        yaw = observations.base_quantities(np, self.qpos, self.qvel)["yaw"]
-        err = np.arctan2(np.sin(headings - yaw), np.cos(headings - yaw))
-        lo, hi = self.cfg.commands.yaw_rate
-        self.command[:, 2] = np.clip(0.5 * err, lo, hi)
+    def _steer(self) -> None:
+        """Yaw-rate commands of the heading-holding envs from their yaw now (envs/commands.py `steer`). Called
+        where the MJX env calls it, at reset and after the physics of a step, before observing, so a policy sees
+        the command computed from the pose it observes."""
+        hold = np.isfinite(self.heading)
+        if hold.any():
+            yaw = observations.base_quantities(np, self.qpos, self.qvel)["yaw"]
+            err = np.arctan2(np.sin(self.heading - yaw), np.cos(self.heading - yaw))
+            lo, hi = self.cfg.commands.yaw_rate
+            self.command[hold, 2] = np.clip(0.5 * err[hold], lo, hi)
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], TwinStep]:
         """One control step of the `active` envs (default all): PD targets from actions [E, 12], substeps, observe."""
@@ -144,6 +153,7 @@ class MujocoTwin:
             torques=np.stack([d.actuator_force for d in self.datas]),
             shank_collisions=(shank > 0).sum(axis=1),
         )
+        self._steer()
         return self.observe(), info
 
     def _foot_forces(self, d: mujoco.MjData) -> np.ndarray:

@@ -20,13 +20,24 @@ def run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_demo_without_a_teacher_tours_the_env(tmp_path: pathlib.Path) -> None:
-    out = run("demo", "--checkpoints", str(tmp_path))
-    assert out.returncode == 0, out.stderr[-2000:]
-    assert "No shipped teacher" in out.stdout
+def test_demo_without_a_teacher_tours_the_env(
+    tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """The demo's fallback, in-process and in the test env, whose compiled programs come from JAX's cache (through
+    the CLI in the rough env this test took 93 s on the 2-core CPU, 21 s now); `train.py demo` itself is run end to
+    end by the next test."""
+    import envs.demo
+    from student import demo
+    from tests.conftest import smoke_config
+
+    real = envs.demo.tour
+    monkeypatch.setattr(envs.demo, "tour", lambda: real(smoke_config()))
+    demo.run(tmp_path)
+    out = capsys.readouterr().out
+    assert "No shipped teacher" in out
     for name in ("flat", "stairs_up", "obstacles"):
-        assert name in out.stdout
-    assert "weight" in out.stdout and "upright" in out.stdout
+        assert name in out
+    assert "weight" in out and "upright" in out
 
 
 @pytest.mark.slow

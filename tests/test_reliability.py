@@ -243,9 +243,11 @@ def test_nan_stops_training_and_names_the_last_good_checkpoint(tmp_path: pathlib
 
 @pytest.mark.slow
 def test_sigkill_during_a_save_keeps_the_previous_checkpoint_and_resume_continues(
-    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path, capsys: pytest.CaptureFixture
 ) -> None:
     import shutil
+
+    from teacher import train
 
     run_dir = tmp_path / "run"
     shutil.copytree(teacher_run_dir, run_dir)
@@ -271,9 +273,9 @@ def test_sigkill_during_a_save_keeps_the_previous_checkpoint_and_resume_continue
     assert teacher_ckpt.latest(run_dir).name == "checkpoint_000002"
     assert not (run_dir / "checkpoint_000003").exists()
     teacher_ckpt.load_teacher(run_dir / "checkpoint_000002")
-    out = cli("teacher", "--smoke", "--run-dir", str(run_dir), "--resume", "--total-steps", "96")
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert "resumed from" in out.stdout and teacher_ckpt.latest(run_dir).name == "checkpoint_000003"
+    # (in-process: `train.py teacher --resume` is run end to end by tests/teacher/test_train.py)
+    train.run(TeacherRun(smoke=True, run_dir=str(run_dir), resume=True, total_steps=96))
+    assert "resumed from" in capsys.readouterr().out and teacher_ckpt.latest(run_dir).name == "checkpoint_000003"
 
 
 # 10: resume determinism ------------------------------------------------------------------------------------
@@ -332,7 +334,15 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     # Both runs score iterates 1, 2 in one rollout and 3, 4 in another, so each iterate's score must match
     # exactly. (Scored alone instead, an iterate's chaotic rollout can drift by a percent from the same rollout
     # batched with another: the vmapped program's floating-point order differs, and on some CPUs that showed.)
-    run("straight", 3, score_batch=2)
+    # The uninterrupted run goes through the CLI as a user starts it (`train.py student --smoke`); its compiled
+    # programs then come from JAX's cache for the in-process runs below.
+    straight_dir = tmp_path / "straight"
+    out = cli(
+        *("student", "--smoke", "--teacher", teacher, "--run-dir", str(straight_dir)),
+        *("--dagger.iterations", "3", "--dagger.score-batch", "2"),
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert {p.name for p in straight_dir.iterdir()} >= {"best", "final", "metrics.csv", "summary.json", "resume.json"}
     run("resumed", 2, score_batch=2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
     # As if a run had saved iterate 4 and died before its resume state: resume must write iterate 4 anew.
     shutil.copytree(tmp_path / "resumed" / "iterate_001", tmp_path / "resumed" / "iterate_004")

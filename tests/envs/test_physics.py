@@ -58,13 +58,15 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
     step = jax.jit(jax.vmap(env.step))
     actions = 0.5 * np.asarray(jax.random.normal(jax.random.PRNGKey(6), (10, NUM_ENVS, env.action_size)))
     twin = MujocoTwin(cfg, NUM_ENVS)
-    errs = []
+    errs, yaw_rate_err = [], []
     for seed in (5, 7):
         state = reset_to(jax.random.split(jax.random.PRNGKey(seed), NUM_ENVS), types, jnp.full(NUM_ENVS, 3, jnp.int32))
         heights = np.asarray(env.terrain_heights(state))
         dr = [jax.tree.map(lambda x, b=b: np.asarray(x)[b], state.info["dr"]) for b in range(NUM_ENVS)]
-        reset_args = (heights, dr, np.asarray(state.data.qpos, np.float64), np.asarray(state.info["command"].value))
-        obs = twin.reset(*reset_args)
+        cmd = jax.device_get(state.info["command"])
+        heading = np.where(cmd.heading_mode, cmd.heading, np.nan)  # most envs hold a heading (heading_prob 0.8)
+        reset_args = (heights, dr, np.asarray(state.data.qpos, np.float64), np.asarray(cmd.value))
+        obs = twin.reset(*reset_args, heading=heading)
         np.testing.assert_allclose(obs["privileged"], np.asarray(state.obs["privileged"]), atol=1e-5)
         s = state
         mjx_qpos, c_qpos = [], []
@@ -73,6 +75,8 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
             mjx_qpos.append(np.asarray(s.data.qpos))
             obs, _ = twin.step(actions[k])
             c_qpos.append(twin.qpos)
+            # Both steer the yaw-rate command from the pose after the step, the one the policy observes.
+            yaw_rate_err.append(np.abs(twin.command[:, 2] - np.asarray(s.info["command"].value[:, 2])))
         assert not np.any(np.asarray(s.done)), "an episode ended during the comparison"
         np.testing.assert_allclose(obs["privileged"][:, :3], np.asarray(s.obs["privileged"])[:, :3], atol=0.02)
         errs.append(np.abs(np.stack(mjx_qpos) - np.stack(c_qpos)))  # [10 steps, envs, nq]
@@ -82,6 +86,8 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
     joints_01 = err[:5, :, 7:].max(axis=(0, 2))  # per env, first 0.1 s [rad]
     assert np.median(joints_01) < 5e-3, joints_01
     assert err[:, :, 7:].max() < 0.1, err[:, :, 7:].max(axis=(0, 2))
+    # 0.5 x the yaw difference (0.006 measured here): the steering is in step and from the same pose.
+    assert np.max(yaw_rate_err) < 0.02, np.max(yaw_rate_err, axis=0)
 
 
 @pytest.mark.parametrize(

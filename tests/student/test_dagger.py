@@ -7,11 +7,8 @@ import dataclasses
 import hashlib
 import json
 import logging
-import os
 import pathlib
 import re
-import subprocess
-import sys
 
 import jax
 import jax.numpy as jnp
@@ -28,7 +25,6 @@ from teacher import checkpoint as teacher_ckpt
 from teacher.config import NetworkConfig, TeacherRun
 from tests.conftest import smoke_config
 
-ROOT = pathlib.Path(__file__).parents[2]
 pytestmark = pytest.mark.slow
 
 
@@ -176,7 +172,8 @@ def test_checkpoint_round_trip(distilled: dict) -> None:
 def test_rollout_windows_are_the_histories_the_student_saw(dummy_teacher: pathlib.Path, tmp_path: pathlib.Path) -> None:
     run = validate(small_run(dummy_teacher, tmp_path))
     teacher = teacher_ckpt.load_teacher(dummy_teacher)
-    env = envs.Go1Env(teacher.run.env)
+    # The env (and so the programs) of the `distilled` run: its compiled init and collect come from JAX's cache.
+    env = envs.Go1Env(rollout_env_config(teacher.run.env, run.dagger))
     fns = dagger.make_dagger(env, teacher, run)
     fs, rs = jax.jit(fns.init)(jax.random.PRNGKey(0))
     rs, segs, _ = jax.jit(fns.collect)(fs.params, rs, jax.random.PRNGKey(1), jnp.float32(0.5))
@@ -269,22 +266,3 @@ def test_invalid_student_config_names_the_field(change: dict, field: str) -> Non
     long = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(history_len=2000))
     with pytest.raises(envs.ConfigError, match="history_len"):
         validate(long, episode_steps=1000)
-
-
-def test_cli_smoke_end_to_end(dummy_teacher: pathlib.Path, tmp_path: pathlib.Path) -> None:
-    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    cmd = [
-        sys.executable,
-        str(ROOT / "train.py"),
-        "student",
-        "--smoke",
-        "--teacher",
-        str(dummy_teacher),
-        "--run-dir",
-        str(tmp_path),
-    ]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert {p.name for p in tmp_path.iterdir()} >= {"best", "final", "metrics.csv", "summary.json", "resume.json"}
-    bad = subprocess.run([*cmd[:4], "--teacher", str(tmp_path / "missing")], capture_output=True, text=True, env=env)
-    assert bad.returncode != 0 and "no checkpoint at" in bad.stderr and "Traceback" not in bad.stderr
