@@ -56,6 +56,7 @@ class MujocoTwin:
         nominal = randomize.to_numpy(randomize.nominal())
         self.dr = [nominal] * num_envs
         self.command = np.zeros((num_envs, 3), np.float32)
+        self.heading = np.full(num_envs, np.nan)  # held yaw per env [rad], NaN: none (see reset)
         self.last_action = np.zeros((num_envs, robot.NUM_JOINTS), np.float32)
         self.push_world = np.zeros((num_envs, 3))
         self.foot_force = np.zeros((num_envs, 4))
