@@ -33,8 +33,14 @@ def sample(cfg: CommandConfig, key: jax.Array) -> Command:
     )
 
 
+def yaw_rate_to_heading(xp, cfg: CommandConfig, heading, yaw):
+    """0.5 * (heading - yaw), wrapped and clipped to the yaw-rate range (legged_gym); `xp` is jnp or np, so the
+    MJX env and the C MuJoCo twin steer with the same formula."""
+    err = xp.arctan2(xp.sin(heading - yaw), xp.cos(heading - yaw))
+    return xp.clip(0.5 * err, cfg.yaw_rate[0], cfg.yaw_rate[1])
+
+
 def steer(cfg: CommandConfig, cmd: Command, yaw: jax.Array) -> Command:
-    """In heading mode, set the yaw-rate command to 0.5 * (heading - yaw), wrapped and clipped (legged_gym)."""
-    err = jnp.arctan2(jnp.sin(cmd.heading - yaw), jnp.cos(cmd.heading - yaw))
-    wz = jnp.clip(0.5 * err, cfg.yaw_rate[0], cfg.yaw_rate[1])
+    """In heading mode, set the yaw-rate command to the one that turns the robot to its heading."""
+    wz = yaw_rate_to_heading(jnp, cfg, cmd.heading, yaw)
     return cmd.replace(value=cmd.value.at[2].set(jnp.where(cmd.heading_mode, wz, cmd.value[2])))

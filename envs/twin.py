@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from envs import geometry, observations, randomize, robot
+from envs import commands, geometry, observations, randomize, robot
 from envs import terrain as terrain_lib
 from envs.config import EnvConfig, validate
 
@@ -114,15 +114,14 @@ class MujocoTwin:
         self.push_world[i] = force_world
 
     def _steer(self) -> None:
-        """Yaw-rate commands of the heading-holding envs from their yaw now (envs/commands.py `steer`). Called
+        """Yaw-rate commands of the heading-holding envs from their yaw now (as `commands.steer`). Called
         where the MJX env calls it, at reset and after the physics of a step, before observing, so a policy sees
         the command computed from the pose it observes."""
         hold = np.isfinite(self.heading)
         if hold.any():
             yaw = observations.base_quantities(np, self.qpos, self.qvel)["yaw"]
-            err = np.arctan2(np.sin(self.heading - yaw), np.cos(self.heading - yaw))
-            lo, hi = self.cfg.commands.yaw_rate
-            self.command[hold, 2] = np.clip(0.5 * err[hold], lo, hi)
+            wz = commands.yaw_rate_to_heading(np, self.cfg.commands, self.heading, yaw)
+            self.command[hold, 2] = wz[hold]
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None) -> tuple[dict[str, np.ndarray], TwinStep]:
         """One control step of the `active` envs (default all): PD targets from actions [E, 12], substeps, observe."""
