@@ -2,7 +2,7 @@
 
 On a CPU most of the time of a short MJX run is compiling: one env step is a ~30 s XLA:CPU compile on two
 cores, and every distinct program that contains it (a rollout, a training iteration, a scoring scan) pays it
-again. XLA:CPU's newer fusion emitters compile this env's programs about a third slower than its classic ones
+again. XLA:CPU's newer fusion emitters take 1.4-1.9x as long as its classic ones to compile this env's programs
 and run them no faster (`benchmarks/cpu_compile.py`, numbers in benchmarks/RESULTS.md), so CPU runs use the
 classic ones. The flag only changes how XLA:CPU generates code; GPU programs are untouched.
 """
