@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     from envs import xla_cpu
 
-    xla_cpu.use_classic_cpu_emitters()  # CPU compiles a third faster (the demo, evaluation); GPU code unchanged
+    xla_cpu.use_classic_cpu_emitters()  # shorter CPU compiles (the demo, evaluation); GPU code unchanged
     from envs.config import ConfigError
     from envs.evaluation import EvalRun
     from student.config import StudentRun

@@ -14,8 +14,9 @@ import os
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
 # XLA aborts the process on a flag it does not know, so the flag is set only for jaxlib versions where it was
-# seen to exist (0.10.2 on this project's CPU machines, 0.11.2 on its GPU image); elsewhere nothing changes.
-KNOWN_JAXLIB = ("0.10.", "0.11.")
+# seen to exist: 0.10.2, this project's CPU machines and CI. (The GPU image's 0.11.2 is not checked yet; GPU runs
+# compile little for the CPU anyway.) Elsewhere nothing changes.
+KNOWN_JAXLIB = ("0.10.",)
 
 
 def use_classic_cpu_emitters() -> bool:

@@ -11,7 +11,8 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # environment): the same smoke teacher compiled in a fixture then costs ~8 s instead of ~40 s in a subprocess.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(pathlib.Path(__file__).parents[1] / ".pytest_cache" / "jax"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
-# XLA:CPU's classic emitters compile MJX programs a third faster (envs/xla_cpu.py); subprocesses inherit it too.
+# XLA:CPU's classic emitters compile MJX programs in a third to a half less time (envs/xla_cpu.py); subprocesses
+# inherit the flag.
 from envs import xla_cpu  # noqa: E402
 
 xla_cpu.use_classic_cpu_emitters()
