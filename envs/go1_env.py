@@ -86,10 +86,6 @@ class Go1Env:
         # the map itself (info["hfield"], 100 KB per env at the default 161 x 161): the auto-reset's select then
         # moves an int, not every env's whole map, every step.
         self._bank = terrain_lib.bank(t).reshape(-1, t.cells**2) if t.bank_size > 0 else None
-        # One jitted step per env: every program that steps this env (a training rollout, a scoring rollout, an
-        # evaluation) reuses its trace instead of tracing MJX's step anew, ~5 s of Python each on a CPU. Inside
-        # a caller's jit it is inlined, so what XLA compiles does not change.
-        self._jitted_step = jax.jit(self._step)
 
     # ------------------------------------------------------------------------------------------------
     # brax Env interface
@@ -239,9 +235,6 @@ class Go1Env:
 
     def step(self, state: State, action: jax.Array) -> State:
         """Advance one control step (ctrl_dt) and auto-reset if the episode ended."""
-        return self._jitted_step(state, action)
-
-    def _step(self, state: State, action: jax.Array) -> State:
         cfg, info = self.cfg, state.info
         key, k_push, k_cmd, k_noise, k_reset, k_level = jax.random.split(info["key"], 6)
         action = jnp.clip(action, -cfg.action_clip, cfg.action_clip)
