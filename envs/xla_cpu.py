@@ -14,8 +14,10 @@ import os
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
 # XLA aborts the process on a flag it does not know, so the flag is set only for jaxlib versions where it was
-# seen to exist: 0.10.2, this project's CPU machines and CI. (The GPU image's 0.11.2 is not checked yet; GPU runs
-# compile little for the CPU anyway.) Elsewhere nothing changes.
+# seen to exist: 0.10.2, this project's CPU machines and CI. jaxlib 0.11.2 (the GPU image) no longer has it:
+# `XLA_FLAGS=--xla_cpu_use_fusion_emitters=false python -c "import jax; jax.devices()"` aborts there with
+# "Unknown flag in XLA_FLAGS" (checked 2026-12-17), so that XLA always uses its new emitters. Elsewhere nothing
+# changes.
 KNOWN_JAXLIB = ("0.10.",)
 
 

@@ -21,8 +21,8 @@ def test_adds_the_flag_for_a_known_jaxlib(monkeypatch: pytest.MonkeyPatch) -> No
 
 def test_leaves_an_unknown_jaxlib_and_the_users_choice_alone(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("XLA_FLAGS", "")
-    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.99.0")
-    assert not xla_cpu.use_classic_cpu_emitters()  # an unknown flag would abort the process: not set
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.11.2")  # the GPU image: no such flag
+    assert not xla_cpu.use_classic_cpu_emitters()  # it would abort the process: not set
     assert xla_cpu.os.environ["XLA_FLAGS"] == ""
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=true")
     monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
