@@ -110,22 +110,27 @@ class StudentRun:
 
 
 def smoke(run: StudentRun) -> StudentRun:
-    """Shrink to CPU scale: 4 envs, 2 iterations of 16 steps (more if --dagger.iterations is set), a short
-    history."""
+    """Shrink to CPU scale: 4 envs, 2 iterations of 64 steps (more if --dagger.iterations is set), a short history
+    and a small encoder; with 256 frames per iteration, fewer SGD steps at a larger learning rate. The tests
+    distil with this preset (tests/conftest.py), so on a CPU their runs share its compiled programs through JAX's
+    cache: its shapes and constants are part of what they check, change them only with the tests."""
     iterations = 2 if run.dagger.iterations == DaggerConfig().iterations else run.dagger.iterations
     d = dataclasses.replace(
         run.dagger,
         num_envs=4,
-        rollout_length=16,
+        rollout_length=64,
         iterations=iterations,
         buffer_frames=4096,
-        minibatch_size=32,
+        minibatch_size=64,
+        num_epochs=8.0,
+        learning_rate=3e-3,
         eval_envs=4,
         eval_steps=20,
+        score_batch=2,
         regret_segments=2,
         holdout_fraction=0.25,
     )
-    n = dataclasses.replace(run.network, history_len=8, channels=8, dilations=(1, 2))
+    n = dataclasses.replace(run.network, history_len=8, channels=16, dilations=(1, 2))
     return dataclasses.replace(run, dagger=d, network=n, smoke=False)
 
 

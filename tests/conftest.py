@@ -3,6 +3,7 @@ once per session and shared by every test that needs them."""
 
 from __future__ import annotations
 
+import json
 import os
 import pathlib
 
@@ -26,6 +27,7 @@ import pytest  # noqa: E402
 import envs  # noqa: E402
 
 NUM_ENVS = 4
+TRAIN_PY = pathlib.Path(__file__).parents[1] / "train.py"
 
 
 def smoke_config() -> envs.EnvConfig:
@@ -70,3 +72,87 @@ def rollout(env: envs.Go1Env, batched: dict, keys: jax.Array) -> dict:
 def all_types(level: int) -> tuple[jax.Array, jax.Array]:
     """Terrain type and level arrays that put the NUM_ENVS envs on different types."""
     return jnp.arange(NUM_ENVS, dtype=jnp.int32) * 2 % len(envs.TERRAIN_NAMES), jnp.full(NUM_ENVS, level, jnp.int32)
+
+
+@pytest.fixture(scope="session")
+def teacher_run_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    """`train.py teacher --smoke`, run as a user runs it: a finished 2-update run (checkpoints 1 and 2). Tests
+    that change it work on a copy."""
+    import subprocess
+    import sys
+
+    d = tmp_path_factory.mktemp("teacher_run")
+    out = subprocess.run(
+        [sys.executable, str(TRAIN_PY), "teacher", "--smoke", "--run-dir", str(d)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env={**os.environ, "JAX_PLATFORMS": "cpu"},
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    return d
+
+
+# DAgger on the CPU: one configuration for every test that distils ---------------------------------------------
+# `train.py student --smoke` with the dummy teacher below. The `distilled` fixture runs it through the CLI; the
+# in-process runs of the resume test then load its compiled programs from JAX's cache instead of compiling their
+# own (each distinct configuration costs ~80 s on 2 cores).
+DISTILL_ITERATIONS = 3
+DISTILL_FLAGS = ("--dagger.iterations", str(DISTILL_ITERATIONS), "--dagger.beta-schedule", "exponential")
+DISTILL_FLAGS += ("--dagger.beta-p", "0.3")
+
+
+def distill_run(
+    teacher: pathlib.Path, run_dir: pathlib.Path, iterations: int = DISTILL_ITERATIONS, resume: bool = False
+):
+    """The StudentRun that `train.py student --smoke --teacher T --run-dir D` with DISTILL_FLAGS parses to (but
+    for the iteration count)."""
+    from student.config import DaggerConfig, StudentRun
+
+    d = DaggerConfig(iterations=iterations, beta_schedule="exponential", beta_p=0.3)
+    return StudentRun(teacher=str(teacher), dagger=d, smoke=True, run_dir=str(run_dir), resume=resume)
+
+
+@pytest.fixture(scope="session")
+def dummy_teacher(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+    """A teacher checkpoint for the smoke env with random weights (its action layer scaled up, so the robot falls
+    and episodes end inside a rollout) and unit normalizer statistics."""
+    from teacher import checkpoint as teacher_ckpt
+    from teacher.config import NetworkConfig, TeacherRun
+
+    run = TeacherRun(
+        env=smoke_config(),
+        network=NetworkConfig(encoder_hidden=(32,), latent_size=8, policy_hidden=(32, 32), critic_hidden=(32,)),
+    )
+    _, params = teacher_ckpt.template(run)
+    weights = jax.tree.map(lambda x: x * 30.0 if x.ndim == 2 and x.shape[-1] == 12 else x, params.network)
+    path = tmp_path_factory.mktemp("teacher") / "teacher"
+    return teacher_ckpt.save(path, run, params.replace(network=weights), {"env_steps": 1000})
+
+
+@pytest.fixture(scope="session")
+def distilled(dummy_teacher: pathlib.Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
+    """`train.py student --smoke` from the dummy teacher, run as a user runs it, with JAX logging every compile."""
+    import collections
+    import csv
+    import hashlib
+    import re
+    import subprocess
+    import sys
+
+    before = hashlib.sha256((dummy_teacher / "params.msgpack").read_bytes()).hexdigest()
+    run_dir = tmp_path_factory.mktemp("student")
+    argv = ["student", "--smoke", "--teacher", str(dummy_teacher), "--run-dir", str(run_dir), *DISTILL_FLAGS]
+    out = subprocess.run(
+        [sys.executable, str(TRAIN_PY), *argv],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        env={**os.environ, "JAX_PLATFORMS": "cpu", "JAX_LOG_COMPILES": "1"},
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    with open(run_dir / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    compiled = collections.Counter(re.findall(r"Finished XLA compilation of jit\((\w+)\)", out.stderr))
+    summary = json.loads((run_dir / "summary.json").read_text())
+    return {"dir": run_dir, "rows": rows, "summary": summary, "teacher_hash": before, "compiled": compiled}

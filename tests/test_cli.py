@@ -41,17 +41,14 @@ def test_demo_without_a_teacher_tours_the_env(
 
 
 @pytest.mark.slow
-def test_demo_distils_and_compares(tmp_path: pathlib.Path) -> None:
-    """The main job with a (random-weight) teacher on the smoke env: DAgger on the CPU, then the comparison."""
-    from teacher import checkpoint as teacher_ckpt
-    from teacher.config import NetworkConfig, TeacherRun
-    from tests.conftest import smoke_config
+def test_demo_distils_and_compares(tmp_path: pathlib.Path, dummy_teacher: pathlib.Path) -> None:
+    """The main job with a (random-weight) teacher on the smoke env: DAgger on the CPU, then the comparison. (The
+    demo's DAgger is not the smoke preset's, so it compiles programs of its own: ~60 s on 2 cores. The preset's
+    fresh student, 3,072 env steps with a short history, fell in every episode of the demo's suite (2026-12-17),
+    where the demo's own, 4,800 steps with the default network, succeeded in 14 of 21, thirteenth session.)"""
+    import shutil
 
-    run_cfg = TeacherRun(
-        env=smoke_config(), network=NetworkConfig(encoder_hidden=(16,), policy_hidden=(16,), critic_hidden=(16,))
-    )
-    _, params = teacher_ckpt.template(run_cfg)
-    teacher_ckpt.save(tmp_path / "ckpts" / "teacher", run_cfg, params, {"env_steps": 0})
+    shutil.copytree(dummy_teacher, tmp_path / "ckpts" / "teacher")
     out = run(
         "demo",
         "--checkpoints",
@@ -100,10 +97,13 @@ def test_eval_with_a_bad_height_map_is_one_line(tmp_path: pathlib.Path) -> None:
 
 
 @pytest.mark.slow
-def test_eval_zero_policy_writes_reports(tmp_path: pathlib.Path) -> None:
+def test_eval_writes_reports(tmp_path: pathlib.Path, dummy_teacher: pathlib.Path) -> None:
+    """`train.py eval` of a checkpoint and the standing policy in C MuJoCo and MJX, in the checkpoint's env. The
+    suite and env are those of tests/envs/test_evaluation.py's MJX test, whose compiled programs JAX's cache holds."""
     out = run(
         "eval",
         "--policy",
+        str(dummy_teacher),
         "zero",
         "--levels",
         "0",
@@ -121,7 +121,7 @@ def test_eval_zero_policy_writes_reports(tmp_path: pathlib.Path) -> None:
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert {p.name for p in tmp_path.iterdir()} >= {"suite.json", "suite.csv", "success.png", "sim2sim.csv"}
-    assert "Sim-to-sim gap" in out.stdout
+    assert "Sim-to-sim gap" in out.stdout and "teacher" in out.stdout and "zero" in out.stdout
 
 
 def test_eval_names_what_differs_between_the_policies_env_configs(

@@ -45,15 +45,6 @@ def tree_hash(path: pathlib.Path) -> dict[str, str]:
     }
 
 
-@pytest.fixture(scope="module")
-def teacher_run_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
-    """A finished 2-update smoke teacher run (checkpoints 1 and 2)."""
-    d = tmp_path_factory.mktemp("teacher_run")
-    out = cli("teacher", "--smoke", "--run-dir", str(d))
-    assert out.returncode == 0, out.stderr[-3000:]
-    return d
-
-
 # 1, 2: missing and corrupt checkpoints -------------------------------------------------------------------
 
 
@@ -224,13 +215,23 @@ def test_disk_full_during_a_save_keeps_the_previous_checkpoint(tmp_path: pathlib
 def test_nan_stops_training_and_names_the_last_good_checkpoint(tmp_path: pathlib.Path, monkeypatch) -> None:
     from teacher import train as teacher_train
 
-    real_step = envs.Go1Env.step
+    real_jit = jax.jit
 
-    def poisoned(self: envs.Go1Env, state: envs.State, action: jax.Array) -> envs.State:
-        out = real_step(self, state, action)  # rewards turn NaN once an episode is 10 steps old (update 2)
-        return out.replace(reward=jnp.where(state.info["step"] >= 10, jnp.nan, out.reward))
+    def jit(fn, **kw):  # the smoke run's own compiled update (JAX's cache has it), fed a NaN learning rate at update 2
+        compiled = real_jit(fn, **kw)
+        if getattr(fn, "__qualname__", "") != "make_train.<locals>.update":
+            return compiled
+        calls = {"n": 0}
 
-    monkeypatch.setattr(envs.Go1Env, "step", poisoned)
+        def update(ts, env_state, key):
+            calls["n"] += 1
+            if calls["n"] == 2:
+                ts = ts.replace(learning_rate=jnp.full_like(ts.learning_rate, jnp.nan))
+            return compiled(ts, env_state, key)
+
+        return update
+
+    monkeypatch.setattr(teacher_train.jax, "jit", jit)
     with pytest.raises(SystemExit, match="NaN or inf .* update 2.*checkpoint_000001"):
         teacher_train.run(TeacherRun(smoke=True, run_dir=str(tmp_path)))
     assert teacher_ckpt.latest(tmp_path).name == "checkpoint_000001"
@@ -243,39 +244,44 @@ def test_nan_stops_training_and_names_the_last_good_checkpoint(tmp_path: pathlib
 
 @pytest.mark.slow
 def test_sigkill_during_a_save_keeps_the_previous_checkpoint_and_resume_continues(
-    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path, capsys: pytest.CaptureFixture
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
 ) -> None:
     import shutil
 
-    from teacher import train
-
     run_dir = tmp_path / "run"
     shutil.copytree(teacher_run_dir, run_dir)
+    # A process that writes checkpoint 3 the way the training loop does (teacher/train.py's save_checkpoint: the
+    # directory, then LATEST), its file writes slowed so it can be killed between them. (It saves checkpoint 2's
+    # weights under the next name instead of training an update first: the write is what is under test, and a
+    # training process would spend ~40 s on the CPU tracing and loading its programs before it got there.)
     script = textwrap.dedent(f"""
         import pathlib, time
-        from teacher import checkpoint, train
-        from teacher.config import TeacherRun
+        from teacher import checkpoint
+        run_dir = pathlib.Path({str(run_dir)!r})
+        run, _ = checkpoint.read_config(run_dir / "checkpoint_000002")
+        params = checkpoint.read_params(run_dir / "checkpoint_000002", run)
         real = checkpoint._fsync_write
         def slow(path, data):
             real(path, data)
-            if "checkpoint_000003" in str(path):
-                print("WRITING", flush=True)
-                time.sleep(60)
+            print("WRITING", flush=True)
+            time.sleep(60)
         checkpoint._fsync_write = slow
-        train.run(TeacherRun(smoke=True, run_dir={str(run_dir)!r}, resume=True, total_steps=96))
+        checkpoint.save(run_dir / "checkpoint_000003", run, params, {{"update": 3}})
+        checkpoint.atomic_write(run_dir / "LATEST", b"checkpoint_000003")
     """)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, env=ENV, cwd=ROOT)
     for line in proc.stdout:
         if "WRITING" in line:
             break
     os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+    assert proc.wait() == -signal.SIGKILL  # killed mid-save, not finished
     assert teacher_ckpt.latest(run_dir).name == "checkpoint_000002"
     assert not (run_dir / "checkpoint_000003").exists()
     teacher_ckpt.load_teacher(run_dir / "checkpoint_000002")
-    # (in-process: `train.py teacher --resume` is run end to end by tests/teacher/test_train.py)
-    train.run(TeacherRun(smoke=True, run_dir=str(run_dir), resume=True, total_steps=96))
-    assert "resumed from" in capsys.readouterr().out and teacher_ckpt.latest(run_dir).name == "checkpoint_000003"
+    # `train.py teacher --resume`, as a user continues a killed run
+    out = cli("teacher", "--smoke", "--run-dir", str(run_dir), "--resume", "--total-steps", "96")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "resumed from" in out.stdout and teacher_ckpt.latest(run_dir).name == "checkpoint_000003"
 
 
 # 10: resume determinism ------------------------------------------------------------------------------------
@@ -317,33 +323,25 @@ def test_teacher_resume_gives_the_uninterrupted_parameters(
 
 @pytest.mark.slow
 def test_student_resume_gives_the_uninterrupted_parameters(
-    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+    dummy_teacher: pathlib.Path, distilled: dict, tmp_path: pathlib.Path
 ) -> None:
     import shutil
 
     from student import dagger
-    from student.config import StudentRun
+    from tests.conftest import DISTILL_ITERATIONS, distill_run
 
-    teacher = str(teacher_run_dir / "checkpoint_000002")
-    base = StudentRun(teacher=teacher, smoke=True)
+    def run(name: str, iterations: int, resume: bool = False) -> None:
+        dagger.run(distill_run(dummy_teacher, tmp_path / name, iterations=iterations, resume=resume))
 
-    def run(name: str, iterations: int, score_batch: int, resume: bool = False) -> None:
-        d = dataclasses.replace(base.dagger, iterations=iterations, score_batch=score_batch)
-        dagger.run(dataclasses.replace(base, run_dir=str(tmp_path / name), dagger=d, resume=resume))
-
-    # Both runs score iterates 1, 2 in one rollout and 3, 4 in another, so each iterate's score must match
-    # exactly. (Scored alone instead, an iterate's chaotic rollout can drift by a percent from the same rollout
-    # batched with another: the vmapped program's floating-point order differs, and on some CPUs that showed.)
-    # The uninterrupted run goes through the CLI as a user starts it (`train.py student --smoke`); its compiled
-    # programs then come from JAX's cache for the in-process runs below.
-    straight_dir = tmp_path / "straight"
-    out = cli(
-        *("student", "--smoke", "--teacher", teacher, "--run-dir", str(straight_dir)),
-        *("--dagger.iterations", "3", "--dagger.score-batch", "2"),
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert {p.name for p in straight_dir.iterdir()} >= {"best", "final", "metrics.csv", "summary.json", "resume.json"}
-    run("resumed", 2, score_batch=2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
+    # The uninterrupted run is the `distilled` one (`train.py student --smoke`, 3 iterations; tests/conftest.py),
+    # whose compiled programs these in-process runs load from JAX's cache. The preset scores 2 iterates per
+    # rollout, so both runs score iterates 1, 2 in one rollout and 3, 4 in another, and each iterate's score must
+    # match exactly. (Scored alone instead, an iterate's chaotic rollout can drift by a percent from the same
+    # rollout batched with another: the vmapped program's floating-point order differs, and on some CPUs that
+    # showed.)
+    assert DISTILL_ITERATIONS == 3
+    shutil.copytree(distilled["dir"], tmp_path / "straight")
+    run("resumed", 2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
     # As if a run had saved iterate 4 and died before its resume state: resume must write iterate 4 anew.
     shutil.copytree(tmp_path / "resumed" / "iterate_001", tmp_path / "resumed" / "iterate_004")
     # As if the run had been killed before iterate 3 was scored: resume must score it from its saved params.
@@ -351,7 +349,7 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     meta = json.loads(meta_path.read_text())
     meta["rows"][-1] = {k: v for k, v in meta["rows"][-1].items() if not k.startswith("task/")}
     meta_path.write_text(json.dumps(meta))
-    run("resumed", 3, score_batch=2, resume=True)  # iterates 3 and 4 in one rollout
+    run("resumed", 3, resume=True)  # iterates 3 and 4 in one rollout
     assert (tmp_path / "resumed" / "stale" / "iterate_004").is_dir()  # the stale one, moved aside
     a = student_ckpt.load_student(tmp_path / "straight" / "final").params
     b = student_ckpt.load_student(tmp_path / "resumed" / "final").params

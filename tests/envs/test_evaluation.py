@@ -33,7 +33,9 @@ def collapse() -> Collapse:
 
 
 def cfg() -> envs.EnvConfig:
-    return dataclasses.replace(smoke_config(), episode_s=1.5)
+    """The smoke env (2 s episodes): that of tests/conftest.py's dummy teacher, so the CLI eval test
+    (tests/test_cli.py) runs the MJX programs compiled here."""
+    return smoke_config()
 
 
 @pytest.mark.slow
@@ -42,10 +44,10 @@ def test_scripted_policies_give_the_expected_falls() -> None:
     stand = ev.run_episodes(cfg(), ev.zero_policy, eps, nominal=True, workers=1)
     assert [r.fell for r in stand] == [False, False]
     assert all(abs(r.progress) < 0.1 and not r.success for r in stand)  # standing still is no progress
-    assert all(r.duration_s == pytest.approx(1.5) for r in stand)
+    assert all(r.duration_s == pytest.approx(cfg().episode_s) for r in stand)
     fall = ev.run_episodes(cfg(), collapse, eps, nominal=True, workers=1)
     assert [r.fell for r in fall] == [True, True]
-    assert all(r.duration_s < 1.5 and not r.success for r in fall)
+    assert all(r.duration_s < cfg().episode_s and not r.success for r in fall)
 
 
 def test_episode_metrics_follow_their_definitions() -> None:
@@ -100,7 +102,7 @@ def test_mjx_rollout_of_the_suite_agrees_with_c_mujoco_on_scripted_policies() ->
     mjx = sim2sim.MjxSuite(cfg(), eps, nominal=True)
     stand, fall = mjx.run(ev.zero_policy()), mjx.run(collapse())
     assert [r.fell for r in stand] == [False, False] and [r.fell for r in fall] == [True, True]
-    assert all(r.duration_s == pytest.approx(1.5) and abs(r.progress) < 0.1 for r in stand)
+    assert all(r.duration_s == pytest.approx(cfg().episode_s) and abs(r.progress) < 0.1 for r in stand)
     c_stand = ev.run_episodes(cfg(), ev.zero_policy, eps, nominal=True, workers=1)
     for a, b in zip(stand, c_stand):  # the same episode standing still: the same torques within a few %
         assert a.mean_abs_torque == pytest.approx(b.mean_abs_torque, rel=0.05)

@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import hashlib
 import json
-import logging
 import pathlib
-import re
 
 import jax
 import jax.numpy as jnp
@@ -20,83 +17,36 @@ from envs import observations
 from student import buffer as buffer_lib
 from student import checkpoint as student_ckpt
 from student import dagger, networks
-from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, rollout_env_config, validate
+from student.config import (
+    DaggerConfig,
+    StudentNetworkConfig,
+    StudentRun,
+    beta,
+    rollout_env_config,
+    smoke,
+    validate,
+)
 from teacher import checkpoint as teacher_ckpt
-from teacher.config import NetworkConfig, TeacherRun
-from tests.conftest import smoke_config
+from tests.conftest import DISTILL_ITERATIONS, distill_run, smoke_config
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def dummy_teacher(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
-    """A teacher checkpoint for the smoke env with random weights and unit normalizer statistics."""
-    run = TeacherRun(
-        env=smoke_config(),
-        network=NetworkConfig(encoder_hidden=(32,), latent_size=8, policy_hidden=(32, 32), critic_hidden=(32,)),
-    )
-    _, params = teacher_ckpt.template(run)
-    weights = jax.tree.map(lambda x: x * 30.0 if x.ndim == 2 and x.shape[-1] == 12 else x, params.network)
-    path = tmp_path_factory.mktemp("teacher") / "teacher"
-    return teacher_ckpt.save(path, run, params.replace(network=weights), {"env_steps": 1000})
+def resolved(teacher: pathlib.Path, run_dir: pathlib.Path) -> StudentRun:
+    """The validated config of the `distilled` run (tests/conftest.py)."""
+    return validate(smoke(distill_run(teacher, run_dir)))
 
 
-def small_run(teacher: pathlib.Path, run_dir: pathlib.Path, **dagger_kw: object) -> StudentRun:
-    d = DaggerConfig(
-        num_envs=4,
-        rollout_length=64,
-        iterations=3,
-        buffer_frames=4096,
-        minibatch_size=64,
-        num_epochs=8.0,
-        learning_rate=3e-3,
-        eval_envs=4,
-        eval_steps=20,
-        regret_segments=1,
-        holdout_fraction=0.25,
-        beta_schedule="exponential",
-        beta_p=0.3,
-        **dagger_kw,
-    )
-    n = StudentNetworkConfig(history_len=8, channels=16, dilations=(1, 2))
-    return StudentRun(teacher=str(teacher), dagger=d, network=n, run_dir=str(run_dir))
-
-
-@pytest.fixture(scope="module")
-def distilled(dummy_teacher: pathlib.Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
-    before = hashlib.sha256((dummy_teacher / "params.msgpack").read_bytes()).hexdigest()
-    run_dir = tmp_path_factory.mktemp("student")
-    compiles = _CompileLog()
-    logging.getLogger("jax").addHandler(compiles)
-    jax.config.update("jax_log_compiles", True)  # globally: the context manager's setting is per thread
-    try:
-        summary = dagger.run(small_run(dummy_teacher, run_dir))
-    finally:
-        jax.config.update("jax_log_compiles", False)
-        logging.getLogger("jax").removeHandler(compiles)
-    with open(run_dir / "metrics.csv") as f:
-        import csv
-
-        rows = list(csv.DictReader(f))
-    return {"dir": run_dir, "summary": summary, "rows": rows, "teacher_hash": before, "compiled": compiles.names}
-
-
-class _CompileLog(logging.Handler):
-    """Counts jax's "Finished XLA compilation of jit(NAME)" log records by NAME."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.names: collections.Counter = collections.Counter()
-
-    def emit(self, record: logging.LogRecord) -> None:
-        match = re.match(r"Finished XLA compilation of jit\((\w+)\)", record.getMessage())
-        if match:
-            self.names[match.group(1)] += 1
+def test_the_cli_run_writes_its_outputs(distilled: dict) -> None:
+    files = {p.name for p in distilled["dir"].iterdir()}
+    assert files >= {"best", "final", "metrics.csv", "summary.json", "resume.json", "dagger.png"}
+    assert len(distilled["rows"]) == DISTILL_ITERATIONS + 1  # row 0 scores the initial student
 
 
 def test_the_loops_programs_compile_once_before_it_starts(distilled: dict) -> None:
     # dagger._compile_loop compiles them up front (in parallel); a loop call that compiled again would mean the
-    # shapes given to the up-front compile differ from the loop's, and the start-up saving is lost.
+    # shapes given to the up-front compile differ from the loop's, and the start-up saving is lost. (The CLI
+    # run logs every compile, JAX_LOG_COMPILES=1; a program loaded from JAX's cache is logged the same way.)
     for name in ("init", "collect", "fit", "task_rollout", "split"):
         assert distilled["compiled"][name] == 1, (name, distilled["compiled"])
     rows = distilled["rows"]
@@ -170,7 +120,7 @@ def test_checkpoint_round_trip(distilled: dict) -> None:
 
 
 def test_rollout_windows_are_the_histories_the_student_saw(dummy_teacher: pathlib.Path, tmp_path: pathlib.Path) -> None:
-    run = validate(small_run(dummy_teacher, tmp_path))
+    run = resolved(dummy_teacher, tmp_path)
     teacher = teacher_ckpt.load_teacher(dummy_teacher)
     # The env (and so the programs) of the `distilled` run: its compiled init and collect come from JAX's cache.
     env = envs.Go1Env(rollout_env_config(teacher.run.env, run.dagger))
@@ -189,12 +139,12 @@ def test_rollout_windows_are_the_histories_the_student_saw(dummy_teacher: pathli
 
 def test_frozen_head_keeps_the_teachers_policy_and_trains_the_encoder(dummy_teacher: pathlib.Path) -> None:
     """network.freeze_head: fit moves the encoder only; the head stays bit-identical to the teacher's policy MLP."""
-    run = small_run(dummy_teacher, pathlib.Path("unused"))
+    run = resolved(dummy_teacher, pathlib.Path("unused"))
     run = validate(dataclasses.replace(run, network=dataclasses.replace(run.network, freeze_head=True)))
     teacher = teacher_ckpt.load_teacher(dummy_teacher)
     env = envs.Go1Env(teacher.run.env)
     fns = dagger.make_dagger(env, teacher, run)
-    fs, _ = fns.init(jax.random.PRNGKey(0))
+    fs, _ = jax.jit(fns.init)(jax.random.PRNGKey(0))  # (eagerly, the env reset's ops run one by one: 30 s)
     h, steps, p = run.network.history_len, run.dagger.rollout_length, env.obs_sizes["proprio"]
     z_size = teacher.run.network.latent_size
     k = jax.random.split(jax.random.PRNGKey(1), 3)

@@ -4,10 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import pathlib
-import subprocess
-import sys
 
 import flax.serialization
 import jax
@@ -21,8 +18,6 @@ from envs.toy import ToyEnv
 from teacher import checkpoint, networks
 from teacher.config import NetworkConfig, PPOConfig, TeacherRun, validate
 from teacher.train import make_train
-
-ROOT = pathlib.Path(__file__).parents[2]
 
 
 def toy_run(**ppo: float) -> TeacherRun:
@@ -160,16 +155,11 @@ def test_smoke_shrinks_the_env_but_keeps_the_users_flags() -> None:
 
 
 @pytest.mark.slow
-def test_cli_smoke_trains_checkpoints_and_resumes(tmp_path: pathlib.Path) -> None:
-    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    cmd = [sys.executable, str(ROOT / "train.py"), "teacher", "--smoke", "--run-dir", str(tmp_path)]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
-    assert out.returncode == 0, out.stderr[-3000:]
-    latest = checkpoint.latest(tmp_path)
+def test_cli_smoke_trains_checkpoints(teacher_run_dir: pathlib.Path) -> None:
+    """`train.py teacher --smoke` (the fixture runs it; tests/test_reliability.py's SIGKILL test resumes a copy
+    of it with `train.py teacher --resume`)."""
+    latest = checkpoint.latest(teacher_run_dir)
     assert latest is not None and latest.name == "checkpoint_000002"
-    assert (tmp_path / "metrics.csv").read_text().count("\n") == 3  # header + 2 updates
+    assert (teacher_run_dir / "metrics.csv").read_text().count("\n") == 3  # header + 2 updates
     teacher = checkpoint.load_teacher(latest)
     assert teacher.policy(jnp.zeros((1, 266))).shape == (1, 12)
-    out = subprocess.run([*cmd, "--resume"], capture_output=True, text=True, timeout=600, env=env)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert "resumed from" in out.stdout
