@@ -6,7 +6,7 @@ run time per step. The last column is the largest difference of qpos after the s
 (same keys, same zero actions), to show that the flag changes speed, not results beyond float rounding.
 
 Usage: JAX_PLATFORMS=cpu python benchmarks/cpu_compile.py [--config smoke|rough] [--num-envs 4] [--steps 20]
-       [--flags "" "--xla_cpu_use_fusion_emitters=false" ...]
+       [--flags "" "--xla_cpu_use_fusion_emitters=false" ...] [--bank-sizes 1 16 (instead of --flags)]
 """
 
 from __future__ import annotations
@@ -25,14 +25,19 @@ from envs.xla_cpu import FLAG
 DEFAULT_FLAGS = ("", FLAG)
 
 
-def measure(config: str, num_envs: int, steps: int) -> dict:
-    """Times of one process (its XLA_FLAGS as set by the parent)."""
+def measure(config: str, num_envs: int, steps: int, bank_size: int | None = None) -> dict:
+    """Times of one process (its XLA_FLAGS as set by the parent); bank_size replaces the config's."""
+    import dataclasses
+
     import jax
     import jax.numpy as jnp
 
     import envs
 
-    env = envs.Go1Env(envs.smoke() if config == "smoke" else envs.rough())
+    cfg = envs.smoke() if config == "smoke" else envs.rough()
+    if bank_size is not None:
+        cfg = dataclasses.replace(cfg, terrain=dataclasses.replace(cfg.terrain, bank_size=bank_size))
+    env = envs.Go1Env(cfg)
     state = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), num_envs))
     zeros = jnp.zeros((num_envs, env.action_size))
 
@@ -70,25 +75,42 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=4)
     parser.add_argument("--steps", type=int, default=20)
     parser.add_argument("--flags", nargs="+", default=list(DEFAULT_FLAGS), help="XLA_FLAGS of each setting")
+    parser.add_argument(
+        "--bank-sizes",
+        type=int,
+        nargs="+",
+        default=None,
+        help="terrain.bank_size of each setting instead of the flags (maps per type and level; the bank is a "
+        "constant of every program: 1120 x 161^2 float32 = 116 MB for the rough config's 16)",
+    )
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.worker:
-        print(json.dumps(measure(args.config, args.num_envs, args.steps)))
+        bank = args.bank_sizes[0] if args.bank_sizes else None
+        print(json.dumps(measure(args.config, args.num_envs, args.steps, bank)))
         return
     import jax
 
     print(f"jax {jax.__version__}, {os.cpu_count()} CPUs, config {args.config}, {args.num_envs} envs")
-    print("| XLA_FLAGS | program | trace+lower [s] | compile [s] | run [ms/step] | max qpos diff |")
+    column = "bank_size" if args.bank_sizes else "XLA_FLAGS"
+    print(f"| {column} | program | trace+lower [s] | compile [s] | run [ms/step] | max qpos diff |")
     print("|---|---|---|---|---|---|")
     first = None
-    for flags in args.flags:
+    # With --bank-sizes every setting uses the last --flags value (default: the classic emitters, as CI runs); its
+    # qpos column then compares different maps, so it shows that the runs differ, nothing more.
+    if args.bank_sizes:
+        settings = [(args.flags[-1], b, str(b)) for b in args.bank_sizes]
+    else:
+        settings = [(f, None, f"`{f or '(none)'}`") for f in args.flags]
+    for flags, bank, label in settings:
         env = {**os.environ, "XLA_FLAGS": flags, "JAX_PLATFORMS": "cpu"}
         env.pop("JAX_COMPILATION_CACHE_DIR", None)  # a cache hit would time nothing
         argv = [sys.executable, __file__, "--worker", "--config", args.config]
         argv += ["--num-envs", str(args.num_envs), "--steps", str(args.steps)]
+        argv += ["--bank-sizes", str(bank)] if bank is not None else []
         proc = subprocess.run(argv, env=env, capture_output=True, text=True, check=False)
         if proc.returncode != 0:
-            print(f"| `{flags}` | failed: {proc.stderr.strip().splitlines()[-1]} | | | | |")
+            print(f"| {label} | failed: {proc.stderr.strip().splitlines()[-1]} | | | | |")
             continue
         res = json.loads(proc.stdout.strip().splitlines()[-1])
         qpos = np.asarray(res.pop("qpos"))
@@ -96,7 +118,7 @@ def main() -> None:
         diff = float(np.max(np.abs(qpos - first)))
         for name, r in res.items():
             print(
-                f"| `{flags or '(none)'}` | {name} | {r['lower_s']:.1f} | {r['compile_s']:.1f} | "
+                f"| {label} | {name} | {r['lower_s']:.1f} | {r['compile_s']:.1f} | "
                 f"{r['ms_per_step']:.2f} | {diff:.1e} |"
             )
 
