@@ -25,6 +25,7 @@ import jax.numpy as jnp  # noqa: E402
 import pytest  # noqa: E402
 
 import envs  # noqa: E402
+from student.config import StudentRun  # noqa: E402
 
 NUM_ENVS = 4
 TRAIN_PY = pathlib.Path(__file__).parents[1] / "train.py"
@@ -93,7 +94,7 @@ def teacher_run_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
     return d
 
 
-# DAgger on the CPU: one configuration for every test that distils ---------------------------------------------
+# DAgger on the CPU: one configuration for the DAgger and resume tests --------------------------------------------
 # `train.py student --smoke` with the dummy teacher below. The `distilled` fixture runs it through the CLI; the
 # in-process runs of the resume test then load its compiled programs from JAX's cache instead of compiling their
 # own (each distinct configuration costs ~80 s on 2 cores).
@@ -104,10 +105,10 @@ DISTILL_FLAGS += ("--dagger.beta-p", "0.3")
 
 def distill_run(
     teacher: pathlib.Path, run_dir: pathlib.Path, iterations: int = DISTILL_ITERATIONS, resume: bool = False
-):
+) -> StudentRun:
     """The StudentRun that `train.py student --smoke --teacher T --run-dir D` with DISTILL_FLAGS parses to (but
     for the iteration count)."""
-    from student.config import DaggerConfig, StudentRun
+    from student.config import DaggerConfig
 
     d = DaggerConfig(iterations=iterations, beta_schedule="exponential", beta_p=0.3)
     return StudentRun(teacher=str(teacher), dagger=d, smoke=True, run_dir=str(run_dir), resume=resume)
