@@ -44,8 +44,8 @@ def test_demo_without_a_teacher_tours_the_env(
 def test_demo_distils_and_compares(tmp_path: pathlib.Path, dummy_teacher: pathlib.Path) -> None:
     """The main job with a (random-weight) teacher on the smoke env: DAgger on the CPU, then the comparison. (The
     demo's DAgger is not the smoke preset's, so it compiles programs of its own: ~60 s on 2 cores. The preset's
-    fresh student, 3,072 env steps with a short history, fell in every episode of the demo's suite (2026-12-17),
-    where the demo's own, 4,800 steps with the default network, succeeded in 14 of 21, thirteenth session.)"""
+    fresh student, 3,072 env steps with a short history, fell in all 21 episodes of the demo's suite at 29% of the
+    teacher's progress; the demo's own, 4,800 steps with the default network, walks 87% of it, 2026-12-17.)"""
     import shutil
 
     shutil.copytree(dummy_teacher, tmp_path / "ckpts" / "teacher")
