@@ -111,7 +111,7 @@ class StudentRun:
 
 def smoke(run: StudentRun) -> StudentRun:
     """Shrink to CPU scale: 4 envs, 2 iterations of 64 steps (more if --dagger.iterations is set), a short history
-    and a small encoder; with 256 frames per iteration, fewer SGD steps at a larger learning rate. The tests
+    and a small encoder; 256 frames per iteration, fit with 8 epochs at a larger learning rate (3e-3). The tests
     distil with this preset (tests/conftest.py), so on a CPU their runs share its compiled programs through JAX's
     cache: its shapes and constants are part of what they check, change them only with the tests."""
     iterations = 2 if run.dagger.iterations == DaggerConfig().iterations else run.dagger.iterations
