@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import subprocess
+import sys
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # JAX's persistent compilation cache, shared with the CLI subprocesses the tests start (they inherit the
@@ -29,6 +31,17 @@ from student.config import StudentRun  # noqa: E402
 
 NUM_ENVS = 4
 TRAIN_PY = pathlib.Path(__file__).parents[1] / "train.py"
+
+
+def train_cli(*args: str, timeout: int = 900, **env: str) -> subprocess.CompletedProcess:
+    """`python train.py ARGS` as a user runs it (on the CPU; `env` adds environment variables)."""
+    return subprocess.run(
+        [sys.executable, str(TRAIN_PY), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, "JAX_PLATFORMS": "cpu", **env},
+    )
 
 
 def smoke_config() -> envs.EnvConfig:
@@ -79,17 +92,8 @@ def all_types(level: int) -> tuple[jax.Array, jax.Array]:
 def teacher_run_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
     """`train.py teacher --smoke`, run as a user runs it: a finished 2-update run (checkpoints 1 and 2). Tests
     that change it work on a copy."""
-    import subprocess
-    import sys
-
     d = tmp_path_factory.mktemp("teacher_run")
-    out = subprocess.run(
-        [sys.executable, str(TRAIN_PY), "teacher", "--smoke", "--run-dir", str(d)],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        env={**os.environ, "JAX_PLATFORMS": "cpu"},
-    )
+    out = train_cli("teacher", "--smoke", "--run-dir", str(d))
     assert out.returncode == 0, out.stderr[-3000:]
     return d
 
@@ -99,8 +103,8 @@ def teacher_run_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
 # in-process runs of the resume test then load its compiled programs from JAX's cache instead of compiling their
 # own (each distinct configuration costs ~80 s on 2 cores).
 DISTILL_ITERATIONS = 3
-DISTILL_FLAGS = ("--dagger.iterations", str(DISTILL_ITERATIONS), "--dagger.beta-schedule", "exponential")
-DISTILL_FLAGS += ("--dagger.beta-p", "0.3")
+DISTILL = {"iterations": DISTILL_ITERATIONS, "beta_schedule": "exponential", "beta_p": 0.3}  # DaggerConfig fields
+DISTILL_FLAGS = tuple(x for k, v in DISTILL.items() for x in (f"--dagger.{k.replace('_', '-')}", str(v)))
 
 
 def distill_run(
@@ -110,7 +114,7 @@ def distill_run(
     for the iteration count)."""
     from student.config import DaggerConfig
 
-    d = DaggerConfig(iterations=iterations, beta_schedule="exponential", beta_p=0.3)
+    d = DaggerConfig(**{**DISTILL, "iterations": iterations})
     return StudentRun(teacher=str(teacher), dagger=d, smoke=True, run_dir=str(run_dir), resume=resume)
 
 
@@ -138,19 +142,11 @@ def distilled(dummy_teacher: pathlib.Path, tmp_path_factory: pytest.TempPathFact
     import csv
     import hashlib
     import re
-    import subprocess
-    import sys
 
     before = hashlib.sha256((dummy_teacher / "params.msgpack").read_bytes()).hexdigest()
     run_dir = tmp_path_factory.mktemp("student")
     argv = ["student", "--smoke", "--teacher", str(dummy_teacher), "--run-dir", str(run_dir), *DISTILL_FLAGS]
-    out = subprocess.run(
-        [sys.executable, str(TRAIN_PY), *argv],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        env={**os.environ, "JAX_PLATFORMS": "cpu", "JAX_LOG_COMPILES": "1"},
-    )
+    out = train_cli(*argv, JAX_LOG_COMPILES="1")
     assert out.returncode == 0, out.stderr[-3000:]
     with open(run_dir / "metrics.csv") as f:
         rows = list(csv.DictReader(f))

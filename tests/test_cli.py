@@ -2,21 +2,18 @@
 
 from __future__ import annotations
 
-import os
 import pathlib
 import subprocess
-import sys
 
 import pytest
+
+from tests.conftest import train_cli
 
 ROOT = pathlib.Path(__file__).parents[1]
 
 
 def run(*args: str, timeout: int = 600) -> subprocess.CompletedProcess:
-    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
-    return subprocess.run(
-        [sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True, timeout=timeout, env=env
-    )
+    return train_cli(*args, timeout=timeout)
 
 
 @pytest.mark.slow

@@ -26,15 +26,13 @@ import envs
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 from teacher.config import TeacherRun
+from tests.conftest import train_cli
 
 ROOT = pathlib.Path(__file__).parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu"}
 
 
-def cli(*args: str, timeout: int = 900) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, str(ROOT / "train.py"), *args], capture_output=True, text=True, timeout=timeout, env=ENV
-    )
+cli = train_cli
 
 
 def tree_hash(path: pathlib.Path) -> dict[str, str]:
