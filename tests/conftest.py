@@ -8,6 +8,7 @@ import os
 import pathlib
 import subprocess
 import sys
+from collections.abc import Iterator
 
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # JAX's persistent compilation cache, shared with the CLI subprocesses the tests start (they inherit the
@@ -33,15 +34,38 @@ NUM_ENVS = 4
 TRAIN_PY = pathlib.Path(__file__).parents[1] / "train.py"
 
 
+class Background:
+    """A `python train.py ARGS` process started now and waited for later (its output goes to files, so a full pipe
+    never stalls it)."""
+
+    def __init__(self, args: tuple[str, ...], out_dir: pathlib.Path, env: dict[str, str]) -> None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self.stdout, self.stderr = out_dir / "stdout.txt", out_dir / "stderr.txt"
+        self.meta: dict[str, str] = {}  # what a fixture noted at the start (e.g. a hash of the run's input)
+        with open(self.stdout, "w") as out, open(self.stderr, "w") as err:
+            self.proc = subprocess.Popen(
+                [sys.executable, str(TRAIN_PY), *args],
+                stdout=out,
+                stderr=err,
+                text=True,
+                env={**os.environ, "JAX_PLATFORMS": "cpu", **env},
+            )
+
+    def result(self, timeout: int) -> subprocess.CompletedProcess:
+        try:
+            returncode = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            raise
+        return subprocess.CompletedProcess(self.proc.args, returncode, self.stdout.read_text(), self.stderr.read_text())
+
+
 def train_cli(*args: str, timeout: int = 900, **env: str) -> subprocess.CompletedProcess:
     """`python train.py ARGS` as a user runs it (on the CPU; `env` adds environment variables)."""
-    return subprocess.run(
-        [sys.executable, str(TRAIN_PY), *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        env={**os.environ, "JAX_PLATFORMS": "cpu", **env},
-    )
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="train_cli_") as d:
+        return Background(args, pathlib.Path(d), env).result(timeout)
 
 
 def smoke_config() -> envs.EnvConfig:
@@ -88,14 +112,83 @@ def all_types(level: int) -> tuple[jax.Array, jax.Array]:
     return jnp.arange(NUM_ENVS, dtype=jnp.int32) * 2 % len(envs.TERRAIN_NAMES), jnp.full(NUM_ENVS, level, jnp.int32)
 
 
+# CLI runs in the background --------------------------------------------------------------------------------------
+# Most of the suite's time is XLA compiling MJX programs in the pytest process, on one of CI's two cores at a time.
+# The `train.py` runs that session fixtures need (the smoke teacher, the DAgger smoke run, the demo) are processes of
+# their own: the first test's setup starts those the collected tests use, they compile on the other core while the
+# in-process tests run, and each fixture waits for its run's result.
+Started = tuple[Background, pathlib.Path]  # a BACKGROUND run and its directory
+BACKGROUND_TIMEOUT = 1800  # s, from the fixture's wait: a run shares the two cores with the rest of the suite
+
+
+def _start_teacher(request: pytest.FixtureRequest, factory: pytest.TempPathFactory) -> Started:
+    d = factory.mktemp("teacher_run")
+    return Background(("teacher", "--smoke", "--run-dir", str(d)), factory.mktemp("teacher_run_log"), {}), d
+
+
+def _start_distilled(request: pytest.FixtureRequest, factory: pytest.TempPathFactory) -> Started:
+    import hashlib
+
+    teacher = request.getfixturevalue("dummy_teacher")
+    before = hashlib.sha256((teacher / "params.msgpack").read_bytes()).hexdigest()
+    d = factory.mktemp("student")
+    argv = ("student", "--smoke", "--teacher", str(teacher), "--run-dir", str(d), *DISTILL_FLAGS)
+    run = Background(argv, factory.mktemp("student_log"), {"JAX_LOG_COMPILES": "1"})
+    run.meta["teacher_hash"] = before
+    return run, d
+
+
+def _start_demo(request: pytest.FixtureRequest, factory: pytest.TempPathFactory) -> Started:
+    import shutil
+
+    root = factory.mktemp("demo")
+    shutil.copytree(request.getfixturevalue("dummy_teacher"), root / "ckpts" / "teacher")
+    argv = ("demo", "--checkpoints", str(root / "ckpts"), "--out-dir", str(root / "demo"))
+    return Background((*argv, *DEMO_FLAGS), root / "log", {}), root
+
+
+BACKGROUND = {"teacher_run_dir": _start_teacher, "distilled": _start_distilled, "demo_run": _start_demo}
+
+
+@pytest.fixture(scope="session", autouse=True)
+def background(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[dict[str, Started]]:
+    """The BACKGROUND runs whose fixtures the collected tests use, started before the first test; killed at the
+    end of the session if a run is still going (a failed or deselected test never waited for it)."""
+    wanted = {name for item in request.session.items for name in getattr(item, "fixturenames", ())}
+    runs = {name: start(request, tmp_path_factory) for name, start in BACKGROUND.items() if name in wanted}
+    yield runs
+    for run, _ in runs.values():
+        if run.proc.poll() is None:
+            run.proc.kill()
+            run.proc.wait()
+
+
+def finished(background: dict, name: str) -> tuple[subprocess.CompletedProcess, pathlib.Path]:
+    """The output and directory of a BACKGROUND run, once it has ended (it must have succeeded)."""
+    run, path = background[name]
+    out = run.result(BACKGROUND_TIMEOUT)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out, path
+
+
 @pytest.fixture(scope="session")
-def teacher_run_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
+def teacher_run_dir(background: dict) -> pathlib.Path:
     """`train.py teacher --smoke`, run as a user runs it: a finished 2-update run (checkpoints 1 and 2). Tests
     that change it work on a copy."""
-    d = tmp_path_factory.mktemp("teacher_run")
-    out = train_cli("teacher", "--smoke", "--run-dir", str(d))
-    assert out.returncode == 0, out.stderr[-3000:]
-    return d
+    return finished(background, "teacher_run_dir")[1]
+
+
+# The demo's flags in tests/test_cli.py (its own DAgger config: 1 iteration of 4 envs, one level).
+DEMO_FLAGS = ("--iterations", "1", "--num-envs", "4", "--levels", "0")
+
+
+@pytest.fixture(scope="session")
+def demo_run(background: dict) -> tuple[subprocess.CompletedProcess, pathlib.Path]:
+    """`train.py demo` with DEMO_FLAGS and the dummy teacher as the shipped one: its output and directory (the
+    checkpoints in ckpts/, the demo's in demo/)."""
+    return finished(background, "demo_run")
 
 
 # DAgger on the CPU: one configuration for the DAgger and resume tests --------------------------------------------
@@ -136,18 +229,15 @@ def dummy_teacher(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
 
 
 @pytest.fixture(scope="session")
-def distilled(dummy_teacher: pathlib.Path, tmp_path_factory: pytest.TempPathFactory) -> dict:
-    """`train.py student --smoke` from the dummy teacher, run as a user runs it, with JAX logging every compile."""
+def distilled(background: dict) -> dict:
+    """`train.py student --smoke` from the dummy teacher, run as a user runs it, with JAX logging every compile
+    (`teacher_hash`: the teacher's params before the run)."""
     import collections
     import csv
-    import hashlib
     import re
 
-    before = hashlib.sha256((dummy_teacher / "params.msgpack").read_bytes()).hexdigest()
-    run_dir = tmp_path_factory.mktemp("student")
-    argv = ["student", "--smoke", "--teacher", str(dummy_teacher), "--run-dir", str(run_dir), *DISTILL_FLAGS]
-    out = train_cli(*argv, JAX_LOG_COMPILES="1")
-    assert out.returncode == 0, out.stderr[-3000:]
+    out, run_dir = finished(background, "distilled")
+    before = background["distilled"][0].meta["teacher_hash"]
     with open(run_dir / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     compiled = collections.Counter(re.findall(r"Finished XLA compilation of jit\((\w+)\)", out.stderr))

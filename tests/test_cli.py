@@ -38,35 +38,20 @@ def test_demo_without_a_teacher_tours_the_env(
 
 
 @pytest.mark.slow
-def test_demo_distils_and_compares(tmp_path: pathlib.Path, dummy_teacher: pathlib.Path) -> None:
-    """The main job with a (random-weight) teacher on the smoke env: DAgger on the CPU, then the comparison. (The
-    demo's DAgger is not the smoke preset's, so it compiles programs of its own: ~60 s on 2 cores. The preset's
-    fresh student, 3,072 env steps with a short history, fell in all 21 episodes of the demo's suite at 29% of the
-    teacher's progress; the demo's own, 4,800 steps with the default network, walks 87% of it, 2026-12-17.)"""
-    import shutil
-
-    shutil.copytree(dummy_teacher, tmp_path / "ckpts" / "teacher")
-    out = run(
-        "demo",
-        "--checkpoints",
-        str(tmp_path / "ckpts"),
-        "--out-dir",
-        str(tmp_path / "demo"),
-        "--iterations",
-        "1",
-        "--num-envs",
-        "4",
-        "--levels",
-        "0",
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
+def test_demo_distils_and_compares(demo_run: tuple, tmp_path: pathlib.Path) -> None:
+    """The main job with a (random-weight) teacher on the smoke env: DAgger on the CPU, then the comparison (the
+    `demo_run` fixture runs it, tests/conftest.py). (The demo's DAgger is not the smoke preset's, so it compiles
+    programs of its own: ~60 s on 2 cores. The preset's fresh student, 3,072 env steps with a short history, fell
+    in all 21 episodes of the demo's suite at 29% of the teacher's progress; the demo's own, 4,800 steps with the
+    default network, walks 87% of it, 2026-12-17.)"""
+    out, root = demo_run
     assert "no shipped student" in out.stdout and "fresh student" in out.stdout
-    assert (tmp_path / "demo" / "eval" / "suite.json").is_file()
-    assert (tmp_path / "demo" / "student" / ".lbc-demo").is_file()  # so the next demo may replace it
+    assert (root / "demo" / "eval" / "suite.json").is_file()
+    assert (root / "demo" / "student" / ".lbc-demo").is_file()  # so the next demo may replace it
     # A student/ the demo did not make (e.g. --out-dir runs, beside a real run) is never removed.
     (tmp_path / "other" / "student").mkdir(parents=True)
     (tmp_path / "other" / "student" / "resume.json").write_text("{}")
-    out = run("demo", "--checkpoints", str(tmp_path / "ckpts"), "--out-dir", str(tmp_path / "other"))
+    out = run("demo", "--checkpoints", str(root / "ckpts"), "--out-dir", str(tmp_path / "other"))
     assert out.returncode != 0 and "not an earlier demo's student" in out.stderr, out.stderr[-1500:]
     assert (tmp_path / "other" / "student" / "resume.json").is_file()
 
