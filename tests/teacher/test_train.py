@@ -49,6 +49,15 @@ def deterministic_mse(params: networks.TeacherParams) -> float:
     return float(jnp.mean(jnp.square(action - states.info["target"])))
 
 
+def test_a_fresh_train_state_has_no_weakly_typed_leaves() -> None:
+    """A resumed run reads its state back from msgpack strongly typed: a weakly typed leaf in a fresh state makes
+    the update's signature differ, and every --resume compiled the update anew (the normalizer's std_eps did)."""
+    init, _ = make_train(ToyEnv(), toy_run())
+    ts, env_state = jax.eval_shape(init, jax.random.PRNGKey(0))
+    leaves = jax.tree_util.tree_flatten_with_path((ts, env_state))[0]
+    assert not [jax.tree_util.keystr(path) for path, x in leaves if x.weak_type]
+
+
 def test_ppo_learns_the_toy_task() -> None:
     """Reward 1 - MSE(action, hidden target), the target visible only to the privileged encoder."""
     ts0, _ = train_toy(0)
