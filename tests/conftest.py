@@ -68,6 +68,33 @@ def train_cli(*args: str, timeout: int = 900, **env: str) -> subprocess.Complete
         return Background(args, pathlib.Path(d), env).result(timeout)
 
 
+def train_main(*args: str) -> subprocess.CompletedProcess:
+    """`train.main(ARGS)` in this process, reported as the interpreter reports `python train.py ARGS`: a
+    SystemExit's message on stderr with status 1 (an int is the status), any other exception's traceback. For
+    the tests of error paths, which end before anything compiles: a subprocess would spend ~5.5 s importing."""
+    import contextlib
+    import io
+    import traceback
+
+    import train
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            train.main(list(args))
+            status = 0
+        except SystemExit as e:
+            if isinstance(e.code, int | None):
+                status = e.code or 0
+            else:
+                print(e.code, file=sys.stderr)
+                status = 1
+        except Exception:
+            traceback.print_exc()
+            status = 1
+    return subprocess.CompletedProcess(["train.py", *args], status, out.getvalue(), err.getvalue())
+
+
 def smoke_config() -> envs.EnvConfig:
     """Small maps and short episodes; pushes every 0.5-1 s so a 2 s episode sees one."""
     cfg = envs.smoke()

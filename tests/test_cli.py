@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from tests.conftest import train_cli
+from tests.conftest import train_cli, train_main
 
 ROOT = pathlib.Path(__file__).parents[1]
 
@@ -51,13 +51,13 @@ def test_demo_distils_and_compares(demo_run: tuple, tmp_path: pathlib.Path) -> N
     # A student/ the demo did not make (e.g. --out-dir runs, beside a real run) is never removed.
     (tmp_path / "other" / "student").mkdir(parents=True)
     (tmp_path / "other" / "student" / "resume.json").write_text("{}")
-    out = run("demo", "--checkpoints", str(root / "ckpts"), "--out-dir", str(tmp_path / "other"))
+    out = train_main("demo", "--checkpoints", str(root / "ckpts"), "--out-dir", str(tmp_path / "other"))
     assert out.returncode != 0 and "not an earlier demo's student" in out.stderr, out.stderr[-1500:]
     assert (tmp_path / "other" / "student" / "resume.json").is_file()
 
 
 def test_unknown_flag_is_an_error() -> None:
-    out = run("demo", "--mjx-envz", "2")
+    out = train_main("demo", "--mjx-envz", "2")
     assert out.returncode != 0
     assert "mjx-envz" in out.stderr
 
@@ -73,7 +73,7 @@ def test_eval_with_a_bad_height_map_is_one_line(tmp_path: pathlib.Path) -> None:
     import numpy as np
 
     np.save(tmp_path / "map.npy", np.full((40, 40), np.nan))
-    out = run("eval", "--policy", "zero", "--terrain-file", str(tmp_path / "map.npy"))
+    out = train_main("eval", "--policy", "zero", "--terrain-file", str(tmp_path / "map.npy"))
     assert out.returncode != 0
     assert "NaN or infinite" in out.stderr and "Traceback" not in out.stderr
 

@@ -1,6 +1,7 @@
 """Reliability (issue 6): bad input gets a clear error, an interrupted run loses nothing, failures are caught.
 
-Each case runs the real CLI or API and checks the message and the files on disk.
+Each case runs the real CLI (`train.main` in this process where it ends before compiling, else `python train.py`) or
+API and checks the message and the files on disk.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import envs
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 from teacher.config import TeacherRun
-from tests.conftest import train_cli
+from tests.conftest import train_cli, train_main
 
 ROOT = pathlib.Path(__file__).parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu"}
@@ -48,7 +49,7 @@ def tree_hash(path: pathlib.Path) -> dict[str, str]:
 
 def test_missing_checkpoint_is_one_line_naming_the_path_and_contents(tmp_path: pathlib.Path) -> None:
     for args in (("eval", "--policy", str(tmp_path / "nope")), ("student", "--teacher", str(tmp_path / "nope"))):
-        out = cli(*args)
+        out = train_main(*args)
         assert out.returncode != 0 and "Traceback" not in out.stderr
         assert str(tmp_path / "nope") in out.stderr and "config.json" in out.stderr
 
@@ -80,7 +81,7 @@ def test_corrupt_checkpoints_are_clear_errors_and_touch_nothing(
         before = tree_hash(tmp_path)
         with pytest.raises(teacher_ckpt.CheckpointError, match=expected[name]):
             teacher_ckpt.load_teacher(ckpt)
-        out = cli("eval", "--policy", str(ckpt), "--levels", "0", "--seeds", "1")
+        out = train_main("eval", "--policy", str(ckpt), "--levels", "0", "--seeds", "1")
         assert out.returncode != 0 and "Traceback" not in out.stderr and expected[name] in out.stderr, name
         assert tree_hash(tmp_path) == before, f"{name}: loading changed files on disk"
 
@@ -145,7 +146,7 @@ def test_invalid_values_name_the_field_before_compiling(args: tuple, field: str,
         teacher_ckpt.save(tmp_path / "T", run, params, {})
         args = tuple(str(tmp_path / "T") if a == "T" else a for a in args)
     t0 = time.perf_counter()
-    out = cli(*args, "--run-dir", str(tmp_path / "run"))
+    out = train_main(*args, "--run-dir", str(tmp_path / "run"))
     assert out.returncode != 0 and field in out.stderr and "Traceback" not in out.stderr, out.stderr[-1500:]
     assert time.perf_counter() - t0 < 60, "the error came after compiling"
 
@@ -174,7 +175,7 @@ def test_a_new_run_refuses_a_directory_with_an_earlier_runs_checkpoints(
 
 
 def test_unknown_flags_and_keys_are_errors() -> None:
-    out = cli("teacher", "--ppo.num-env", "8")
+    out = train_main("teacher", "--ppo.num-env", "8")
     assert out.returncode != 0 and "num-env" in out.stderr
     from envs.configio import from_dict
 
