@@ -99,17 +99,24 @@ def reference(
 
 
 def mjx_drops(
-    cfg: EnvConfig, cases: tuple[DropCase, ...] = CASES, seconds: float = SECONDS, drop_height: float = DROP_HEIGHT
+    cfg: EnvConfig,
+    cases: tuple[DropCase, ...] = CASES,
+    seconds: float = SECONDS,
+    drop_height: float | tuple[float, ...] = DROP_HEIGHT,
 ) -> dict[str, np.ndarray]:
-    """MJX with cfg.physics, all cases in one vmapped, jitted call: final qpos [n, nq] and max trunk z [n]."""
+    """MJX with cfg.physics, all cases in one vmapped, jitted call: final qpos [n, nq] and max trunk z [n].
+    `drop_height` is one for every case or one per case."""
     t = cfg.terrain
     model = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
     mx = robot.to_mjx(model)  # the env's MJX model
+    drops = (drop_height,) * len(cases) if np.isscalar(drop_height) else tuple(drop_height)
+    if len(drops) != len(cases):
+        raise ValueError(f"{len(drops)} drop heights for {len(cases)} cases")
     hfields, qpos0 = [], []
-    for case in cases:
+    for case, drop in zip(cases, drops):
         heights = heights_for(cfg, case)
         hfields.append(terrain_lib.to_elevation(heights, t.max_height).ravel())
-        qpos0.append(initial_qpos(model, cfg, heights, case, drop_height))
+        qpos0.append(initial_qpos(model, cfg, heights, case, drop))
     home_ctrl = jnp.asarray(model.key("home").qpos[7:], jnp.float32)
     steps = int(round(seconds / cfg.physics.timestep))
 

@@ -19,25 +19,23 @@ from tests.conftest import NUM_ENVS, smoke_config
 pytestmark = pytest.mark.slow
 
 
-@pytest.mark.parametrize(
-    "cases, drop, tol_z, tol_xy",
-    [
-        (settling.CASES, settling.DROP_HEIGHT, 0.01, 0.02),
-        (settling.HARD_CASES, settling.HARD_DROP_HEIGHT, 0.002, 0.02),
-    ],
-    ids=["gentle", "hard"],
-)
-def test_mjx_settles_where_c_mujoco_settles(cases: tuple, drop: float, tol_z: float, tol_xy: float) -> None:
+def test_mjx_settles_where_c_mujoco_settles() -> None:
+    """Dropped gently (2 cm) on every terrain type and hard (0.3 m) on all but the stairs, in one MJX call (one
+    compile), the robot comes to rest where converged C MuJoCo does."""
     cfg = envs.rough()
-    out = settling.mjx_drops(cfg, cases, drop_height=drop)
+    gentle, hard = settling.CASES, settling.HARD_CASES
+    drops = (settling.DROP_HEIGHT,) * len(gentle) + (settling.HARD_DROP_HEIGHT,) * len(hard)
+    tol_z = (0.01,) * len(gentle) + (0.002,) * len(hard)
+    out = settling.mjx_drops(cfg, gentle + hard, drop_height=drops)
     assert np.all(np.isfinite(out["qpos"]))
     assert np.all(out["zmax"] <= out["z0"] + 0.01), "the robot bounced above its drop height"
-    for i, case in enumerate(cases):
-        ref = settling.reference(cfg, case, drop_height=drop)
+    for i, case in enumerate(gentle + hard):
+        ref = settling.reference(cfg, case, drop_height=drops[i])
         q = ref["qpos"]
-        assert 1 - 2 * (q[4] ** 2 + q[5] ** 2) > 0.85, f"{case}: reference robot is not upright; pick another case"
-        assert abs(out["qpos"][i, 2] - q[2]) < tol_z, case.terrain.name
-        assert np.linalg.norm(out["qpos"][i, :2] - q[:2]) < tol_xy, case.terrain.name
+        name = f"{case.terrain.name} dropped from {drops[i]} m"
+        assert 1 - 2 * (q[4] ** 2 + q[5] ** 2) > 0.85, f"{name}: reference robot is not upright; pick another case"
+        assert abs(out["qpos"][i, 2] - q[2]) < tol_z[i], name
+        assert np.linalg.norm(out["qpos"][i, :2] - q[:2]) < 0.02, name
 
 
 def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
