@@ -1,7 +1,7 @@
 """lbc-quadruped command line.
 
     python train.py                 the demo (CPU, minutes): what exists of teacher -> student -> evaluation
-    python train.py teacher ...     PPO teacher on privileged observations (--smoke: one CPU minute)
+    python train.py teacher ...     PPO teacher on privileged observations (--smoke: 1-2 CPU minutes)
     python train.py student --teacher PATH ...   DAgger student (--dagger.mode bc: behaviour cloning)
     python train.py eval --policy PATH [PATH ...]   CPU evaluation suite over terrain types (C MuJoCo)
     python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)

@@ -106,7 +106,7 @@ class StudentRun:
     """Save the aggregation buffer with each checkpoint when it is smaller than this (exact resume); larger
     buffers save only their metadata and a resumed run starts aggregating anew."""
     smoke: bool = False
-    """A tiny preset that runs end to end on a CPU in about a minute (overrides sizes)."""
+    """A tiny preset that runs end to end on a CPU in 1-2 minutes (overrides sizes)."""
 
 
 def smoke(run: StudentRun) -> StudentRun:

@@ -90,7 +90,7 @@ class TeacherRun:
     eval_envs: int = 0
     """Envs for the final evaluation summary in MJX (0 = num_envs)."""
     smoke: bool = False
-    """A tiny preset that runs end to end on a CPU in about a minute (overrides sizes)."""
+    """A tiny preset that runs end to end on a CPU in 1-2 minutes (overrides sizes)."""
 
     @property
     def batch_size(self) -> int:
