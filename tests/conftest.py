@@ -182,7 +182,7 @@ def background(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[dict[str, Started]]:
     """The BACKGROUND runs whose fixtures the collected tests use, started before the first test; killed at the
-    end of the session if a run is still going (a failed or deselected test never waited for it)."""
+    end of the session if one is still going (the session stopped before a test waited for it)."""
     wanted = {name for item in request.session.items for name in getattr(item, "fixturenames", ())}
     runs = {name: start(request, tmp_path_factory) for name, start in BACKGROUND.items() if name in wanted}
     yield runs
@@ -207,7 +207,7 @@ def teacher_run_dir(background: dict) -> pathlib.Path:
     return finished(background, "teacher_run_dir")[1]
 
 
-# The demo's flags in tests/test_cli.py (its own DAgger config: 1 iteration of 4 envs, one level).
+# The flags of the demo test's run (tests/test_cli.py): the demo's own DAgger config, 1 iteration of 4 envs, one level.
 DEMO_FLAGS = ("--iterations", "1", "--num-envs", "4", "--levels", "0")
 
 
