@@ -91,7 +91,8 @@ def init_params(net: ActorCritic, key: jax.Array, obs_size: int) -> TeacherParam
     weights = net.init(key, jnp.zeros((1, obs_size)))
     normalizer = running_statistics.init_state(specs.Array((obs_size,), jnp.float32))
     # brax leaves std_eps a Python float, which jit makes a weakly typed leaf; a resumed run reads it back
-    # strongly typed, so the update compiled anew on every resume (33 s on a 2-core CPU). Strong from the start.
+    # strongly typed, so its update's signature differed and missed JAX's persistent compilation cache (33 s of
+    # compiling on a 2-core CPU). Strong from the start.
     normalizer = normalizer.replace(std_eps=jnp.zeros((), jnp.float32))
     return TeacherParams(network=weights, normalizer=normalizer)
 
