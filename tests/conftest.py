@@ -141,9 +141,9 @@ def all_types(level: int) -> tuple[jax.Array, jax.Array]:
 
 # CLI runs in the background --------------------------------------------------------------------------------------
 # Most of the suite's time is XLA compiling MJX programs in the pytest process, on one of CI's two cores at a time.
-# The `train.py` runs that session fixtures need (the smoke teacher, the DAgger smoke run, the demo, an eval) are
-# processes of their own: the first test's setup starts those the collected tests use, they compile on the other
-# core while the in-process tests run, and each fixture waits for its run's result.
+# The `train.py` runs that session fixtures need (the smoke teacher, the DAgger smoke run, the demo) are processes of
+# their own: the first test's setup starts those the collected tests use, they compile on the other core while the
+# in-process tests run, and each fixture waits for its run's result.
 Started = tuple[Background, pathlib.Path]  # a BACKGROUND run and its directory
 BACKGROUND_TIMEOUT = 1800  # s, from the fixture's wait: a run shares the two cores with the rest of the suite
 
@@ -174,20 +174,7 @@ def _start_demo(request: pytest.FixtureRequest, factory: pytest.TempPathFactory)
     return Background((*argv, *DEMO_FLAGS), root / "log", {}), root
 
 
-def _start_eval(request: pytest.FixtureRequest, factory: pytest.TempPathFactory) -> Started:
-    d = factory.mktemp("eval")
-    teacher = str(request.getfixturevalue("dummy_teacher"))
-    suite = ("--levels", "0", "--seeds", "1", "--terrains", "flat", "stairs_up", "--workers", "1", "--nominal")
-    argv = ("eval", "--policy", teacher, "zero", *suite, "--also-mjx", "--out-dir", str(d / "reports"))
-    return Background(argv, d / "log", {}), d / "reports"
-
-
-BACKGROUND = {
-    "teacher_run_dir": _start_teacher,
-    "distilled": _start_distilled,
-    "demo_run": _start_demo,
-    "eval_run": _start_eval,
-}
+BACKGROUND = {"teacher_run_dir": _start_teacher, "distilled": _start_distilled, "demo_run": _start_demo}
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -218,13 +205,6 @@ def teacher_run_dir(background: dict) -> pathlib.Path:
     """`train.py teacher --smoke`, run as a user runs it: a finished 2-update run (checkpoints 1 and 2). Tests
     that change it work on a copy."""
     return finished(background, "teacher_run_dir")[1]
-
-
-@pytest.fixture(scope="session")
-def eval_run(background: dict) -> tuple[subprocess.CompletedProcess, pathlib.Path]:
-    """`train.py eval --also-mjx` of the dummy teacher and `zero` on a small nominal suite in the smoke env (the
-    suite of tests/envs/test_evaluation.py's MJX test): its output and report directory."""
-    return finished(background, "eval_run")
 
 
 # The flags of the demo test's run (tests/test_cli.py): the demo's own DAgger config, 1 iteration of 4 envs, one level.

@@ -79,12 +79,30 @@ def test_eval_with_a_bad_height_map_is_one_line(tmp_path: pathlib.Path) -> None:
 
 
 @pytest.mark.slow
-def test_eval_writes_reports(eval_run: tuple) -> None:
-    """`train.py eval` of a checkpoint and the standing policy in C MuJoCo and MJX, in the checkpoint's env (the
-    `eval_run` fixture runs it, tests/conftest.py). The suite and env are those of tests/envs/test_evaluation.py's
-    MJX test: one of the two compiles the programs, the other finds them in JAX's cache."""
-    out, reports = eval_run
-    assert {p.name for p in reports.iterdir()} >= {"suite.json", "suite.csv", "success.png", "sim2sim.csv"}
+def test_eval_writes_reports(tmp_path: pathlib.Path, dummy_teacher: pathlib.Path) -> None:
+    """`train.py eval` of a checkpoint and the standing policy in C MuJoCo and MJX, in the checkpoint's env. The
+    suite and env are those of tests/envs/test_evaluation.py's MJX test, whose compiled programs JAX's cache holds."""
+    out = run(
+        "eval",
+        "--policy",
+        str(dummy_teacher),
+        "zero",
+        "--levels",
+        "0",
+        "--seeds",
+        "1",
+        "--terrains",
+        "flat",
+        "stairs_up",
+        "--out-dir",
+        str(tmp_path),
+        "--workers",
+        "1",
+        "--nominal",
+        "--also-mjx",
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert {p.name for p in tmp_path.iterdir()} >= {"suite.json", "suite.csv", "success.png", "sim2sim.csv"}
     assert "Sim-to-sim gap" in out.stdout and "teacher" in out.stdout and "zero" in out.stdout
 
 
