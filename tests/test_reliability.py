@@ -33,9 +33,6 @@ ROOT = pathlib.Path(__file__).parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu"}
 
 
-cli = train_cli
-
-
 def tree_hash(path: pathlib.Path) -> dict[str, str]:
     return {
         str(p.relative_to(path)): hashlib.sha256(p.read_bytes()).hexdigest()
@@ -278,7 +275,7 @@ def test_sigkill_during_a_save_keeps_the_previous_checkpoint_and_resume_continue
     assert not (run_dir / "checkpoint_000003").exists()
     teacher_ckpt.load_teacher(run_dir / "checkpoint_000002")
     # `train.py teacher --resume`, as a user continues a killed run
-    out = cli("teacher", "--smoke", "--run-dir", str(run_dir), "--resume", "--total-steps", "96")
+    out = train_cli("teacher", "--smoke", "--run-dir", str(run_dir), "--resume", "--total-steps", "96")
     assert out.returncode == 0, out.stderr[-3000:]
     assert "resumed from" in out.stdout and teacher_ckpt.latest(run_dir).name == "checkpoint_000003"
 
@@ -339,7 +336,7 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     # rollout batched with another: the vmapped program's floating-point order differs, and on some CPUs that
     # showed.)
     assert DISTILL_ITERATIONS == 3
-    shutil.copytree(distilled["dir"], tmp_path / "straight")
+    dirs = {"straight": distilled["dir"], "resumed": tmp_path / "resumed"}  # the first is only read
     run("resumed", 2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
     # As if a run had saved iterate 4 and died before its resume state: resume must write iterate 4 anew.
     shutil.copytree(tmp_path / "resumed" / "iterate_001", tmp_path / "resumed" / "iterate_004")
@@ -350,15 +347,15 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     meta_path.write_text(json.dumps(meta))
     run("resumed", 3, resume=True)  # iterates 3 and 4 in one rollout
     assert (tmp_path / "resumed" / "stale" / "iterate_004").is_dir()  # the stale one, moved aside
-    a = student_ckpt.load_student(tmp_path / "straight" / "final").params
+    a = student_ckpt.load_student(dirs["straight"] / "final").params
     b = student_ckpt.load_student(tmp_path / "resumed" / "final").params
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
     # Batched scoring gives each iterate the score of its own rollout, also when a resume rescored it.
-    for name in ("straight", "resumed"):
-        rows = list(csv.DictReader((tmp_path / name / "metrics.csv").read_text().splitlines()))
+    for name, d in dirs.items():
+        rows = list(csv.DictReader((d / "metrics.csv").read_text().splitlines()))
         scores = [float(r["task/reward_per_step"]) for r in rows]
-        saved = [json.loads((tmp_path / name / f"iterate_{j:03d}" / "metrics.json").read_text()) for j in (1, 2, 3, 4)]
+        saved = [json.loads((d / f"iterate_{j:03d}" / "metrics.json").read_text()) for j in (1, 2, 3, 4)]
         assert scores == [m["task/reward_per_step"] for m in saved]  # the iterates' metrics.json have them too
         if name == "straight":
             straight = scores

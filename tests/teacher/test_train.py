@@ -51,7 +51,8 @@ def deterministic_mse(params: networks.TeacherParams) -> float:
 
 def test_a_fresh_train_state_has_no_weakly_typed_leaves() -> None:
     """A resumed run reads its state back from msgpack strongly typed: a weakly typed leaf in a fresh state makes
-    the update's signature differ, and every --resume compiled the update anew (the normalizer's std_eps did)."""
+    the update's signature differ, so a resume missed the program JAX's persistent cache held from the run it
+    resumed (the normalizer's std_eps did)."""
     init, _ = make_train(ToyEnv(), toy_run())
     ts, env_state = jax.eval_shape(init, jax.random.PRNGKey(0))
     leaves = jax.tree_util.tree_flatten_with_path((ts, env_state))[0]
