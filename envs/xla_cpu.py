@@ -4,7 +4,8 @@ On a CPU most of the time of a short MJX run is compiling: one env step is a ~30
 cores, and every distinct program that contains it (a rollout, a training iteration, a scoring scan) pays it
 again. XLA:CPU's newer fusion emitters take 1.4-1.9x as long as its classic ones to compile this env's programs
 and run them no faster (`benchmarks/cpu_compile.py`, numbers in benchmarks/RESULTS.md), so CPU runs use the
-classic ones. The flag only changes how XLA:CPU generates code; GPU programs are untouched.
+classic ones. The flag only changes how XLA:CPU generates code; GPU programs are untouched. The test suite
+also compiles without LLVM's optimisations (UNOPTIMISED), which pays off only for programs run briefly.
 """
 
 from __future__ import annotations
@@ -13,12 +14,19 @@ import importlib.metadata
 import os
 
 FLAG = "--xla_cpu_use_fusion_emitters=false"
-# XLA aborts the process on a flag it does not know, so the flag is set only for jaxlib versions where it was
+# XLA aborts the process on a flag it does not know, so the flags are set only for jaxlib versions where they were
 # seen to exist: 0.10.2, this project's CPU machines and CI. jaxlib 0.11.2 (the GPU image) no longer has it:
 # `XLA_FLAGS=--xla_cpu_use_fusion_emitters=false python -c "import jax; jax.devices()"` aborts there with
 # "Unknown flag in XLA_FLAGS" (checked 2026-12-17), so that XLA always uses its new emitters. Elsewhere nothing
 # changes.
 KNOWN_JAXLIB = ("0.10.",)
+
+# LLVM's optimisation level 0 for XLA's code generation: an MJX step compiles in half the time and runs ~3x slower
+# (benchmarks/cpu_compile.py: smoke env, 4 envs, 10.5 s instead of 21.0 s, 17.8 instead of 5.8 ms per step; a
+# training program of convolutions runs ~6x slower). The test suite compiles many distinct programs and runs each
+# for a few hundred steps, so it gains (clean-clone CI 9:31 instead of 13:18, benchmarks/RESULTS.md); the demo and
+# CPU evaluation run their programs long enough to lose (the demo 7:07 instead of 3:31), so only the tests use it.
+UNOPTIMISED = "--xla_backend_optimization_level=0"
 
 
 def use_classic_cpu_emitters() -> bool:
@@ -26,14 +34,26 @@ def use_classic_cpu_emitters() -> bool:
 
     Call before JAX's first computation: XLA reads XLA_FLAGS once, when its first backend starts.
     """
+    return _add(FLAG)
+
+
+def use_unoptimised_codegen() -> bool:
+    """Add UNOPTIMISED to XLA_FLAGS as use_classic_cpu_emitters adds FLAG: for the test suite only (see UNOPTIMISED)."""
+    return _add(UNOPTIMISED)
+
+
+def _add(flag: str) -> bool:
+    """Add `flag` (`--name=value`) to XLA_FLAGS unless the user set `name` or the jaxlib is untested; True if
+    it is in effect."""
     flags = os.environ.get("XLA_FLAGS", "")
-    if "xla_cpu_use_fusion_emitters" in flags:  # the user's own choice wins
-        return FLAG in flags.split()
+    name = flag.split("=")[0].lstrip("-")
+    if name in flags:  # the user's own choice wins
+        return flag in flags.split()
     try:
         version = importlib.metadata.version("jaxlib")
     except importlib.metadata.PackageNotFoundError:
         return False
     if not version.startswith(KNOWN_JAXLIB):
         return False
-    os.environ["XLA_FLAGS"] = f"{flags} {FLAG}".strip()
+    os.environ["XLA_FLAGS"] = f"{flags} {flag}".strip()
     return True

@@ -15,11 +15,14 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # environment): the same smoke teacher compiled in a fixture then costs ~8 s instead of ~40 s in a subprocess.
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(pathlib.Path(__file__).parents[1] / ".pytest_cache" / "jax"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
-# XLA:CPU's classic emitters compile MJX programs in a third to a half less time (envs/xla_cpu.py); subprocesses
-# inherit the flag.
+# XLA:CPU's classic emitters compile MJX programs in a third to a half less time, and without LLVM's optimisations
+# in half again, at a run-time price that the tests' short runs never pay back (envs/xla_cpu.py); subprocesses
+# inherit the flags. A test that times a program compiles it with OPTIMISED.
 from envs import xla_cpu  # noqa: E402
 
 xla_cpu.use_classic_cpu_emitters()
+xla_cpu.use_unoptimised_codegen()
+OPTIMISED = {"xla_backend_optimization_level": 2}  # jax.jit's compiler_options for XLA's default level
 
 import dataclasses  # noqa: E402
 

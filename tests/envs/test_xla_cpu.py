@@ -28,3 +28,13 @@ def test_leaves_an_unknown_jaxlib_and_the_users_choice_alone(monkeypatch: pytest
     monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
     assert not xla_cpu.use_classic_cpu_emitters()
     assert xla_cpu.os.environ["XLA_FLAGS"] == "--xla_cpu_use_fusion_emitters=true"
+
+
+def test_the_tests_flag_goes_beside_the_emitters_flag_and_yields_to_the_user(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("XLA_FLAGS", "")
+    monkeypatch.setattr(importlib.metadata, "version", lambda name: "0.10.2")
+    assert xla_cpu.use_classic_cpu_emitters() and xla_cpu.use_unoptimised_codegen()
+    assert xla_cpu.os.environ["XLA_FLAGS"].split() == [xla_cpu.FLAG, xla_cpu.UNOPTIMISED]
+    monkeypatch.setenv("XLA_FLAGS", "--xla_backend_optimization_level=3")
+    assert not xla_cpu.use_unoptimised_codegen()
+    assert xla_cpu.os.environ["XLA_FLAGS"] == "--xla_backend_optimization_level=3"

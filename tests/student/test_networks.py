@@ -13,6 +13,7 @@ import pytest
 
 from student import networks
 from student.config import StudentNetworkConfig
+from tests.conftest import OPTIMISED
 
 
 class ReferenceTCN(nn.Module):
@@ -54,7 +55,7 @@ def test_tcn_gradient_steps_inside_scan_are_fast() -> None:
     def body(p: dict, _: None) -> tuple[dict, None]:
         return jax.tree.map(lambda a, g: a - 1e-4 * g, p, grad(p)), None
 
-    steps = jax.jit(lambda p: jax.lax.scan(body, p, None, 8)[0])
+    steps = jax.jit(lambda p: jax.lax.scan(body, p, None, 8)[0], compiler_options=OPTIMISED)  # as training does
     jax.block_until_ready(steps(params))
     t = time.perf_counter()
     jax.block_until_ready(steps(params))
