@@ -25,7 +25,7 @@ KNOWN_JAXLIB = ("0.10.",)
 # (benchmarks/cpu_compile.py: smoke env, 4 envs, 10.5 s instead of 21.0 s, 17.8 instead of 5.8 ms per step; a
 # training program of convolutions runs ~6x slower). The test suite compiles many distinct programs and runs each
 # for a few hundred steps, so it gains (clean-clone CI 9:30 instead of 13:18, benchmarks/RESULTS.md); the demo runs
-# its DAgger iterations and the policies of its evaluation long enough to lose (7:07 instead of 3:31), so only the
+# its DAgger iterations and the policies of its evaluation long enough to lose (7:07 against 4:12), so only the
 # tests use it.
 UNOPTIMISED = "--xla_backend_optimization_level=0"
 
