@@ -326,8 +326,18 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     from student import dagger
     from tests.conftest import DISTILL_ITERATIONS, distill_run
 
-    def run(name: str, iterations: int, resume: bool = False) -> None:
-        dagger.run(distill_run(dummy_teacher, tmp_path / name, iterations=iterations, resume=resume))
+    straight, resumed = distilled["dir"], tmp_path / "resumed"  # the first is only read
+
+    def run(iterations: int, resume: bool = False) -> None:
+        dagger.run(distill_run(dummy_teacher, resumed, iterations=iterations, resume=resume))
+
+    def scores(run_dir: pathlib.Path) -> list[float]:
+        """Each iterate's task score in the run's metrics.csv, checked against the iterates' own metrics.json."""
+        rows = list(csv.DictReader((run_dir / "metrics.csv").read_text().splitlines()))
+        out = [float(r["task/reward_per_step"]) for r in rows]
+        saved = [json.loads((run_dir / f"iterate_{j:03d}" / "metrics.json").read_text()) for j in (1, 2, 3, 4)]
+        assert out == [m["task/reward_per_step"] for m in saved]  # the iterates' metrics.json have them too
+        return out
 
     # The uninterrupted run is the `distilled` one (`train.py student --smoke`, 3 iterations; tests/conftest.py),
     # whose compiled programs these in-process runs load from JAX's cache. The preset scores 2 iterates per
@@ -336,27 +346,19 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     # rollout batched with another: the vmapped program's floating-point order differs, and on some CPUs that
     # showed.)
     assert DISTILL_ITERATIONS == 3
-    dirs = {"straight": distilled["dir"], "resumed": tmp_path / "resumed"}  # the first is only read
-    run("resumed", 2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
+    run(2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
     # As if a run had saved iterate 4 and died before its resume state: resume must write iterate 4 anew.
-    shutil.copytree(tmp_path / "resumed" / "iterate_001", tmp_path / "resumed" / "iterate_004")
+    shutil.copytree(resumed / "iterate_001", resumed / "iterate_004")
     # As if the run had been killed before iterate 3 was scored: resume must score it from its saved params.
-    meta_path = tmp_path / "resumed" / "resume.json"
+    meta_path = resumed / "resume.json"
     meta = json.loads(meta_path.read_text())
     meta["rows"][-1] = {k: v for k, v in meta["rows"][-1].items() if not k.startswith("task/")}
     meta_path.write_text(json.dumps(meta))
-    run("resumed", 3, resume=True)  # iterates 3 and 4 in one rollout
-    assert (tmp_path / "resumed" / "stale" / "iterate_004").is_dir()  # the stale one, moved aside
-    a = student_ckpt.load_student(dirs["straight"] / "final").params
-    b = student_ckpt.load_student(tmp_path / "resumed" / "final").params
+    run(3, resume=True)  # iterates 3 and 4 in one rollout
+    assert (resumed / "stale" / "iterate_004").is_dir()  # the stale one, moved aside
+    a = student_ckpt.load_student(straight / "final").params
+    b = student_ckpt.load_student(resumed / "final").params
     for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
     # Batched scoring gives each iterate the score of its own rollout, also when a resume rescored it.
-    for name, d in dirs.items():
-        rows = list(csv.DictReader((d / "metrics.csv").read_text().splitlines()))
-        scores = [float(r["task/reward_per_step"]) for r in rows]
-        saved = [json.loads((d / f"iterate_{j:03d}" / "metrics.json").read_text()) for j in (1, 2, 3, 4)]
-        assert scores == [m["task/reward_per_step"] for m in saved]  # the iterates' metrics.json have them too
-        if name == "straight":
-            straight = scores
-    np.testing.assert_allclose(scores, straight, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(scores(resumed), scores(straight), rtol=1e-5, atol=1e-7)
