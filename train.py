@@ -1,6 +1,6 @@
 """lbc-quadruped command line.
 
-    python train.py                 the demo (CPU, minutes): what exists of teacher -> student -> evaluation
+    python train.py                 the demo (CPU, minutes): distil a student from the shipped teacher, evaluate all
     python train.py teacher ...     PPO teacher on privileged observations (--smoke: 1-2 CPU minutes)
     python train.py student --teacher PATH ...   DAgger student (--dagger.mode bc: behaviour cloning)
     python train.py eval --policy PATH [PATH ...]   CPU evaluation suite over terrain types (C MuJoCo)
@@ -51,8 +51,8 @@ class Bench:
 
 
 def demo(cfg: Demo) -> None:
-    """Run the demo (student/demo.py); without a shipped teacher it tours the environment instead."""
-    from student.demo import run
+    """Run the demo (pipeline/demo.py); without a shipped teacher it tours the environment instead."""
+    from pipeline.demo import run
 
     run(pathlib.Path(cfg.checkpoints), cfg.out_dir, cfg.iterations, cfg.num_envs, cfg.levels)
 
@@ -66,20 +66,29 @@ def bench(cfg: Bench) -> None:
     runpy.run_path(str(ROOT / "benchmarks" / "env_throughput.py"), run_name="__main__")
 
 
+def subcommands() -> dict[str, type]:
+    """The subcommands and their config classes (tyro builds the CLI from them)."""
+    from evaluation.run import EvalRun
+    from student.config import StudentRun
+    from teacher.config import TeacherRun
+
+    return {"demo": Demo, "teacher": TeacherRun, "student": StudentRun, "eval": EvalRun, "bench": Bench}
+
+
+def parse(argv: list[str]) -> object:
+    """The config that `python train.py ARGV` runs (no arguments: the demo)."""
+    return Demo() if not argv else tyro.extras.subcommand_cli_from_dict(subcommands(), args=argv)
+
+
 def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
-    from envs import xla_cpu
+    from common import xla_cpu
 
     xla_cpu.use_classic_cpu_emitters()  # shorter CPU compiles (the demo, evaluation); GPU code unchanged
-    from envs.config import ConfigError
-    from envs.evaluation import EvalRun
-    from student.config import StudentRun
-    from teacher.checkpoint import CheckpointError
-    from teacher.config import TeacherRun
+    from common.errors import CheckpointError, ConfigError
 
-    subcommands = {"demo": Demo, "teacher": TeacherRun, "student": StudentRun, "eval": EvalRun, "bench": Bench}
-    cfg = Demo() if not argv else tyro.extras.subcommand_cli_from_dict(subcommands, args=argv)
+    cfg = parse(argv)
     try:
         dispatch(cfg)
     except ConfigError as e:  # a value the user set: name it, no traceback from deep inside
@@ -90,7 +99,7 @@ def main(argv: list[str] | None = None) -> None:
 
 def dispatch(cfg: object) -> None:
     """Run the subcommand a parsed config belongs to."""
-    from envs.evaluation import EvalRun
+    from evaluation.run import EvalRun
     from student.config import StudentRun
     from teacher.config import TeacherRun
 
@@ -101,20 +110,22 @@ def dispatch(cfg: object) -> None:
 
         run(cfg)
     elif isinstance(cfg, StudentRun):
-        from student.dagger import run
+        from student.train import run
 
         run(cfg)
     elif isinstance(cfg, EvalRun):
-        from envs import evaluation
-        from envs.terrain_file import TerrainFileError
-        from student.policies import policy_factories
+        from evaluation import report
+        from evaluation.run import evaluate
+        from evaluation.terrain_file import TerrainFileError
+        from pipeline.policies import policy_factories
 
         env_cfg, factories = policy_factories(cfg.policy)
         try:
-            _, paths = evaluation.evaluate(cfg, env_cfg, factories)
+            _, paths, totals = evaluate(cfg, env_cfg, factories)
         except (TerrainFileError, ValueError) as e:
             raise SystemExit(f"eval: {e}") from None
-        print("\n".join(f"wrote {k}: {v}" for k, v in paths.items() if v))
+        print("\n".join(f"wrote {k}: {v}" for k, v in paths.items() if v) + "\n")
+        report.print_summary(totals)
     else:
         bench(cfg)
 

@@ -1,4 +1,4 @@
-"""XLA:CPU compile and run time of the MJX env under different XLA flags (why envs/xla_cpu.py exists).
+"""XLA:CPU compile and run time of the MJX env under different XLA flags (why common/xla_cpu.py exists).
 
 Each setting runs in its own process (XLA reads XLA_FLAGS once): it builds the env, then for a jitted batched
 step and a jitted scan of `--steps` steps it times tracing+lowering, XLA compilation and the compiled program's
@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from envs.xla_cpu import FLAG
+from common.xla_cpu import FLAG
 
 DEFAULT_FLAGS = ("", FLAG)
 

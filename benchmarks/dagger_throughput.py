@@ -46,7 +46,7 @@ def main() -> None:
 
     run = validate(
         dataclasses.replace(
-            StudentRun(teacher=args.teacher), dagger=DaggerConfig(num_envs=n, rollout_length=args.steps)
+            StudentRun(teacher=args.teacher, num_envs=n), dagger=DaggerConfig(rollout_length=args.steps)
         )
     )
     fns = make_dagger(env, teacher, run)

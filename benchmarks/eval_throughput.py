@@ -18,10 +18,12 @@ import tempfile
 import time
 
 import envs
-from envs import evaluation as ev
+from evaluation import episodes as episodes_lib
+from evaluation import policy as policy_lib
+from evaluation import runner
 
 
-def teacher_sized(path: str) -> ev.Policy:
+def teacher_sized(path: str) -> policy_lib.Policy:
     from teacher.checkpoint import TeacherEvalPolicy
 
     return TeacherEvalPolicy(path)
@@ -36,11 +38,11 @@ def make_teacher(tmp: str) -> str:
     return str(checkpoint.save(pathlib.Path(tmp) / "teacher", run, params, {}))
 
 
-def measure(label: str, factory: ev.PolicyFactory, episodes: list, workers: int, batch: int) -> dict:
+def measure(label: str, factory: policy_lib.PolicyFactory, episodes: list, workers: int, batch: int) -> dict:
     cfg = envs.rough()
-    ev.run_episodes(cfg, factory, episodes[:1], workers=1, batch=1)  # warm-up: compile the policy and generator
+    runner.run_episodes(cfg, factory, episodes[:1], workers=1, batch=1)  # warm-up: compile the policy and generator
     t0, c0 = time.perf_counter(), os.times()
-    results = ev.run_episodes(cfg, factory, episodes, workers=workers, batch=batch)
+    results = runner.run_episodes(cfg, factory, episodes, workers=workers, batch=batch)
     wall = time.perf_counter() - t0
     c1 = os.times()
     core = (
@@ -69,11 +71,11 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=14)
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     args = parser.parse_args()
-    episodes = ev.suite(levels=(0, 5), seeds=1)[: args.episodes]
+    episodes = episodes_lib.suite(levels=(0, 5), seeds=1)[: args.episodes]
     with tempfile.TemporaryDirectory() as tmp:
         teacher = functools.partial(teacher_sized, make_teacher(tmp))
         rows = [
-            measure("standing (zero)", ev.zero_policy, episodes, 1, len(episodes)),
+            measure("standing (zero)", policy_lib.zero_policy, episodes, 1, len(episodes)),
             measure("teacher-sized MLP", teacher, episodes, 1, len(episodes)),
             measure("teacher-sized MLP", teacher, episodes, args.workers, -(-len(episodes) // args.workers)),
         ]

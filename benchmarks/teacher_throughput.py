@@ -44,11 +44,11 @@ def ours(
 
     import envs
     from teacher.config import TeacherRun, validate
-    from teacher.train import make_train
+    from teacher.ppo import make_train
 
     run = TeacherRun()
     if num_envs:
-        run = dataclasses.replace(run, ppo=dataclasses.replace(run.ppo, num_envs=num_envs))
+        run = dataclasses.replace(run, num_envs=num_envs)
     if physics:
         ts, condim, mcp = physics
         mcp = run.env.physics.max_contact_points if mcp is None else mcp
@@ -73,7 +73,7 @@ def ours(
     dt = time.perf_counter() - t0
     return {
         "system": "lbc-quadruped teacher PPO",
-        "num_envs": run.ppo.num_envs,
+        "num_envs": run.num_envs,
         "timestep": run.env.physics.timestep,
         "knee_condim": run.env.physics.knee_condim,
         "max_contact_points": run.env.physics.max_contact_points,

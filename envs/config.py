@@ -9,6 +9,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
+from common.errors import check, check_range
+from envs.rewards import REWARD_TERMS, RewardConfig
 from envs.robot import PhysicsConfig
 from envs.terrain import TERRAIN_NAMES, TerrainConfig
 
@@ -76,42 +78,6 @@ class RandomizationConfig:
     push_force: float = 40.0
     """Horizontal push force magnitude ~ U(0, f) [N], random direction (40 N for 0.2 s changes the trunk's
     velocity by about 0.6 m/s)."""
-
-
-@dataclass(frozen=True)
-class RewardConfig:
-    """Reward scales by term name (envs/rewards.py); the per-step sum is multiplied by ctrl_dt."""
-
-    scales: dict[str, float] = field(
-        default_factory=lambda: {
-            "tracking_lin_vel": 1.0,
-            "tracking_ang_vel": 0.5,
-            "lin_vel_z": -2.0,
-            "ang_vel_xy": -0.05,
-            "orientation": -0.2,
-            "torques": -1e-4,
-            "dof_acc": -2.5e-7,
-            "action_rate": -0.01,
-            "feet_air_time": 1.0,
-            "collision": -1.0,
-            "dof_pos_limits": -10.0,
-            "stand_still": -0.5,
-        }
-    )
-    """Scale of each term; a term with scale 0 is not computed. An unknown name is an error."""
-    tracking_sigma: float = 0.15
-    """Width of the exp(-err^2 / sigma) velocity-tracking kernels [(m/s)^2]. With legged_gym's 0.25 the first
-    shipped teacher walked sideways down stairs at 0.31 of the commanded 0.4 m/s, a shortfall that cost it only
-    3% of the tracking reward (5% at 0.15), and fell short of 80% of the distance in half those episodes; trained
-    with 0.15 and the proportions of TerrainConfig (changed together), a teacher missed it in 1 of 20
-    (benchmarks/RESULTS.md, twelfth session)."""
-    air_time_target: float = 0.5
-    """feet_air_time rewards swings longer than this [s] (legged_gym)."""
-    soft_joint_limit: float = 0.9
-    """dof_pos_limits penalizes positions beyond this fraction of the joint range."""
-    only_positive: bool = True
-    """Clip the per-step total of the terms other than `termination` at 0, then add that one (legged_gym):
-    early falls are not a way out of penalties, and a fall penalty still counts."""
 
 
 @dataclass(frozen=True)
@@ -202,87 +168,72 @@ def smoke(base: EnvConfig | None = None) -> EnvConfig:
     return _shrink(dataclasses.replace(base, terrain=terrain, curriculum=curriculum), episode_s=2.0, edge_margin=0.4)
 
 
-class ConfigError(ValueError):
-    """A config value a user set is invalid; the message names the field and a valid value."""
-
-
-def _check(ok: bool, field_name: str, message: str) -> None:
-    if not ok:
-        raise ConfigError(f"{field_name}: {message}")
-
-
-def _check_range(value: tuple[float, float], field_name: str) -> None:
-    _check(len(value) == 2 and value[0] <= value[1], field_name, f"expected (lo, hi) with lo <= hi, got {value}")
-
-
 def validate(cfg: EnvConfig) -> EnvConfig:
     """Raise ConfigError naming the first invalid field; return cfg unchanged otherwise."""
-    from envs.rewards import REWARD_TERMS
-
     p, t = cfg.physics, cfg.terrain
-    _check(p.timestep > 0, "physics.timestep", f"must be > 0 (e.g. 0.004), got {p.timestep}")
-    _check(p.iterations >= 1, "physics.iterations", f"must be >= 1 (e.g. 4), got {p.iterations}")
-    _check(p.ls_iterations >= 1, "physics.ls_iterations", f"must be >= 1 (e.g. 6), got {p.ls_iterations}")
-    _check(p.knee_condim in (1, 3), "physics.knee_condim", f"must be 1 or 3, got {p.knee_condim}")
-    _check(
+    check(p.timestep > 0, "physics.timestep", f"must be > 0 (e.g. 0.004), got {p.timestep}")
+    check(p.iterations >= 1, "physics.iterations", f"must be >= 1 (e.g. 4), got {p.iterations}")
+    check(p.ls_iterations >= 1, "physics.ls_iterations", f"must be >= 1 (e.g. 6), got {p.ls_iterations}")
+    check(p.knee_condim in (1, 3), "physics.knee_condim", f"must be 1 or 3, got {p.knee_condim}")
+    check(
         p.max_contact_points >= 0,
         "physics.max_contact_points",
         f"must be >= 0 (0: no limit; e.g. 8), got {p.max_contact_points}",
     )
-    _check(cfg.ctrl_dt > 0, "ctrl_dt", f"must be > 0 (e.g. 0.02), got {cfg.ctrl_dt}")
+    check(cfg.ctrl_dt > 0, "ctrl_dt", f"must be > 0 (e.g. 0.02), got {cfg.ctrl_dt}")
     ratio = cfg.ctrl_dt / p.timestep
-    _check(
+    check(
         abs(ratio - round(ratio)) < 1e-6 and round(ratio) >= 1,
         "ctrl_dt",
         f"must be a whole multiple of physics.timestep={p.timestep} (e.g. {5 * p.timestep:g}), got {cfg.ctrl_dt}",
     )
-    _check(cfg.episode_s >= cfg.ctrl_dt, "episode_s", f"must be >= ctrl_dt (e.g. 20.0), got {cfg.episode_s}")
-    _check(cfg.action_scale > 0, "action_scale", f"must be > 0 (e.g. 0.25), got {cfg.action_scale}")
-    _check(cfg.action_clip > 0, "action_clip", f"must be > 0 (e.g. 4.0), got {cfg.action_clip}")
-    _check(t.cell > 0, "terrain.cell", f"must be > 0 (e.g. 0.05), got {t.cell}")
-    _check(t.size >= 2.0, "terrain.size", f"must be >= 2 m so the robot fits (e.g. 8.0), got {t.size}")
-    _check(
+    check(cfg.episode_s >= cfg.ctrl_dt, "episode_s", f"must be >= ctrl_dt (e.g. 20.0), got {cfg.episode_s}")
+    check(cfg.action_scale > 0, "action_scale", f"must be > 0 (e.g. 0.25), got {cfg.action_scale}")
+    check(cfg.action_clip > 0, "action_clip", f"must be > 0 (e.g. 4.0), got {cfg.action_clip}")
+    check(t.cell > 0, "terrain.cell", f"must be > 0 (e.g. 0.05), got {t.cell}")
+    check(t.size >= 2.0, "terrain.size", f"must be >= 2 m so the robot fits (e.g. 8.0), got {t.size}")
+    check(
         abs(t.size / t.cell - round(t.size / t.cell)) < 1e-6,
         "terrain.cell",
         f"must divide terrain.size={t.size} (e.g. 0.05), got {t.cell}",
     )
-    _check(0 < t.platform < t.size, "terrain.platform", f"must be in (0, size) (e.g. 1.0), got {t.platform}")
-    _check(t.num_levels >= 2, "terrain.num_levels", f"must be >= 2 (e.g. 10), got {t.num_levels}")
-    _check(t.bank_size >= 0, "terrain.bank_size", f"must be >= 0 (0 = a fresh map per reset), got {t.bank_size}")
-    _check(
+    check(0 < t.platform < t.size, "terrain.platform", f"must be in (0, size) (e.g. 1.0), got {t.platform}")
+    check(t.num_levels >= 2, "terrain.num_levels", f"must be >= 2 (e.g. 10), got {t.num_levels}")
+    check(t.bank_size >= 0, "terrain.bank_size", f"must be >= 0 (0 = a fresh map per reset), got {t.bank_size}")
+    check(
         0 <= t.max_init_level < t.num_levels,
         "terrain.max_init_level",
         f"must be in [0, num_levels) (e.g. 4), got {t.max_init_level}",
     )
-    _check(
+    check(
         len(t.proportions) == len(TERRAIN_NAMES) and min(t.proportions) >= 0 and sum(t.proportions) > 0,
         "terrain.proportions",
         f"need {len(TERRAIN_NAMES)} non-negative shares for {TERRAIN_NAMES}, got {t.proportions}",
     )
-    _check(
+    check(
         cfg.edge_margin < 0.5 * t.size - 0.5 * t.platform,
         "edge_margin",
         f"must leave room to walk: < {0.5 * t.size - 0.5 * t.platform:g} m on this map, got {cfg.edge_margin}",
     )
     c = cfg.commands
     for name in ("lin_vel_x", "lin_vel_y", "yaw_rate"):
-        _check_range(getattr(c, name), f"commands.{name}")
-    _check(0.0 <= c.heading_prob <= 1.0, "commands.heading_prob", f"must be in [0, 1], got {c.heading_prob}")
-    _check(c.resample_s > 0, "commands.resample_s", f"must be > 0 (e.g. 10.0), got {c.resample_s}")
+        check_range(getattr(c, name), f"commands.{name}")
+    check(0.0 <= c.heading_prob <= 1.0, "commands.heading_prob", f"must be in [0, 1], got {c.heading_prob}")
+    check(c.resample_s > 0, "commands.resample_s", f"must be > 0 (e.g. 10.0), got {c.resample_s}")
     r = cfg.randomization
     for name in ("friction", "added_mass", "motor_strength", "kp_scale", "kd_scale", "push_interval_s"):
-        _check_range(getattr(r, name), f"randomization.{name}")
-    _check(r.friction[0] > 0, "randomization.friction", f"must be > 0 (e.g. (0.4, 1.2)), got {r.friction}")
-    _check(r.push_interval_s[0] > 0, "randomization.push_interval_s", f"must be > 0, got {r.push_interval_s}")
+        check_range(getattr(r, name), f"randomization.{name}")
+    check(r.friction[0] > 0, "randomization.friction", f"must be > 0 (e.g. (0.4, 1.2)), got {r.friction}")
+    check(r.push_interval_s[0] > 0, "randomization.push_interval_s", f"must be > 0, got {r.push_interval_s}")
     unknown = sorted(set(cfg.rewards.scales) - set(REWARD_TERMS))
-    _check(
+    check(
         not unknown,
         "rewards.scales",
         f"unknown term(s) {unknown}; known terms: {sorted(REWARD_TERMS)}",
     )
-    _check(cfg.rewards.tracking_sigma > 0, "rewards.tracking_sigma", "must be > 0 (e.g. 0.25)")
-    _check(cfg.noise.level >= 0, "noise.level", f"must be >= 0 (e.g. 1.0), got {cfg.noise.level}")
-    _check(
+    check(cfg.rewards.tracking_sigma > 0, "rewards.tracking_sigma", "must be > 0 (e.g. 0.25)")
+    check(cfg.noise.level >= 0, "noise.level", f"must be >= 0 (e.g. 1.0), got {cfg.noise.level}")
+    check(
         cfg.curriculum.promote_distance < 0.5 * t.size,
         "curriculum.promote_distance",
         f"must be reachable on the map: < {0.5 * t.size:g} m, got {cfg.curriculum.promote_distance}",

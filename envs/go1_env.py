@@ -12,8 +12,6 @@ A reset needs no forward pass: observations are functions of qpos/qvel (envs/obs
 
 from __future__ import annotations
 
-import contextlib
-import io
 import math
 from typing import Any
 
@@ -22,9 +20,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-
-with contextlib.redirect_stdout(io.StringIO()):  # mujoco.mjx prints "Failed to import warp" without warp-lang
-    from mujoco import mjx
+from mujoco import mjx  # (first imported, silenced, by envs/__init__.py)
 
 from envs import commands as commands_lib
 from envs import curriculum, geometry, observations, randomize, rewards, robot

@@ -52,6 +52,26 @@ def sizes(cfg: EnvConfig) -> dict[str, int]:
     return {k: sum(n for _, n in v) for k, v in layout(cfg).items()}
 
 
+Layout = dict[str, list[tuple[str, int]]]  # as stored in a checkpoint's obs_layout.json
+
+
+def layout_record(cfg: EnvConfig) -> Layout:
+    """The layout of an env config in the form checkpoints store and compare (lists, not tuples)."""
+    return {k: [(n, s) for n, s in v] for k, v in layout(cfg).items()}
+
+
+def layout_json(cfg: EnvConfig) -> bytes:
+    """The observation layout of an env config, as written to a checkpoint's obs_layout.json."""
+    import json
+
+    return json.dumps({k: [[n, s] for n, s in v] for k, v in layout(cfg).items()}, indent=1).encode()
+
+
+def parse_layout(data: dict[str, list[list[Any]]]) -> Layout:
+    """obs_layout.json's content as a Layout."""
+    return {k: [(n, int(s)) for n, s in v] for k, v in data.items()}
+
+
 def slice_of(cfg: EnvConfig, key: str, name: str) -> slice:
     """Where the named slice sits in obs[key]."""
     start = 0

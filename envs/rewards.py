@@ -2,18 +2,53 @@
 
 Each term returns an unscaled per-env scalar. The env multiplies by the scale and by ctrl_dt, logs every term as
 `reward/<name>`, and skips terms whose scale is 0 (legged_gym's habit). An unknown name in the scales is a
-config error (envs/config.py validate).
+config error (envs/config.py validate). The config of the terms lives here with them.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import flax.struct
 import jax
 import jax.numpy as jnp
 
-from envs.config import RewardConfig
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Reward scales by term name (envs/rewards.py); the per-step sum is multiplied by ctrl_dt."""
+
+    scales: dict[str, float] = field(
+        default_factory=lambda: {
+            "tracking_lin_vel": 1.0,
+            "tracking_ang_vel": 0.5,
+            "lin_vel_z": -2.0,
+            "ang_vel_xy": -0.05,
+            "orientation": -0.2,
+            "torques": -1e-4,
+            "dof_acc": -2.5e-7,
+            "action_rate": -0.01,
+            "feet_air_time": 1.0,
+            "collision": -1.0,
+            "dof_pos_limits": -10.0,
+            "stand_still": -0.5,
+        }
+    )
+    """Scale of each term; a term with scale 0 is not computed. An unknown name is an error."""
+    tracking_sigma: float = 0.15
+    """Width of the exp(-err^2 / sigma) velocity-tracking kernels [(m/s)^2]. With legged_gym's 0.25 the first
+    shipped teacher walked sideways down stairs at 0.31 of the commanded 0.4 m/s, a shortfall that cost it only
+    3% of the tracking reward (5% at 0.15), and fell short of 80% of the distance in half those episodes; trained
+    with 0.15 and the proportions of TerrainConfig (changed together), a teacher missed it in 1 of 20
+    (benchmarks/RESULTS.md, twelfth session)."""
+    air_time_target: float = 0.5
+    """feet_air_time rewards swings longer than this [s] (legged_gym)."""
+    soft_joint_limit: float = 0.9
+    """dof_pos_limits penalizes positions beyond this fraction of the joint range."""
+    only_positive: bool = True
+    """Clip the per-step total of the terms other than `termination` at 0, then add that one (legged_gym):
+    early falls are not a way out of penalties, and a fall penalty still counts."""
 
 
 @flax.struct.dataclass

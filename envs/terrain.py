@@ -31,7 +31,7 @@ import enum
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal, get_args
 
 import jax
 import jax.numpy as jnp
@@ -51,6 +51,9 @@ class TerrainType(enum.IntEnum):
 
 
 TERRAIN_NAMES: tuple[str, ...] = tuple(t.name.lower() for t in TerrainType)
+# The names as a type, for configs and the CLI (`--help` lists them, tyro rejects others).
+TerrainName = Literal["flat", "rough", "slope", "rough_slope", "stairs_up", "stairs_down", "obstacles"]
+assert get_args(TerrainName) == TERRAIN_NAMES, "TerrainName must list TerrainType's names in order"
 
 STAIR_TREAD = 0.31  # [m] (legged_gym's step width)
 ROUGH_LATTICE = 0.2  # [m] spacing of the random-height lattice

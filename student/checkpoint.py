@@ -1,30 +1,32 @@
 """Student (DAgger or BC) checkpoints, same layout and guarantees as the teacher's (teacher/checkpoint.py):
 
-config.json        format version, kind ("student" or "bc"), the StudentRun and the teacher's TeacherRun
-obs_layout.json    the observation layout of the env it was distilled in
-params.msgpack     network weights and the frozen proprio statistics
-metrics.json       this iterate's metrics
+    config.json        format version, kind ("student" or "bc"), the StudentRun and the teacher's TeacherRun
+    obs_layout.json    the observation layout of the env it was distilled in
+    params.msgpack     network weights and the frozen proprio statistics
+    metrics.json       this iterate's metrics
+
+A run directory holds one per iterate (`iterate_<j>/`), and copies of the best and the final one.
 """
 
 from __future__ import annotations
 
-import json
+import copy
 import pathlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any
 
-import flax.serialization
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from envs import configio, observations, robot
-from envs.config import ConfigError
+from common import checkpoint as io
+from common import configio
+from common.errors import CheckpointError, ConfigError
+from envs import observations, robot
 from student import networks
 from student.config import StudentRun
-from teacher import checkpoint as teacher_ckpt
-from teacher.checkpoint import CheckpointError
+from teacher.checkpoint import upgrade_run as upgrade_teacher_run
 from teacher.config import TeacherRun
 
 KINDS = ("student", "bc")
@@ -35,37 +37,45 @@ def describe() -> str:
     return "a student checkpoint is a directory with " + ", ".join(FILES) + " written by `train.py student`"
 
 
+def upgrade_run(run: dict[str, Any], version: int) -> dict[str, Any]:
+    """A StudentRun dict as written by checkpoint format `version`, in the current format (version 1 kept the env
+    count in `dagger.num_envs`, now `num_envs`)."""
+    run = copy.deepcopy(run)
+    if version < 2:
+        run["num_envs"] = run.get("dagger", {}).pop("num_envs", StudentRun().num_envs)
+    return run
+
+
 def save(
     path: pathlib.Path, run: StudentRun, teacher_run: TeacherRun, params: networks.StudentParams, metrics: dict
 ) -> pathlib.Path:
-    kind = "bc" if run.dagger.mode == "bc" else "student"
     config = {
-        "format_version": teacher_ckpt.FORMAT_VERSION,
-        "kind": kind,
+        **io.header("bc" if run.dagger.mode == "bc" else "student"),
         "run": configio.to_dict(run),
         "teacher_run": configio.to_dict(teacher_run),
     }
     files = {
-        "config.json": json.dumps(config, indent=1).encode(),
-        "obs_layout.json": teacher_ckpt.layout_json(teacher_run.env),
-        "params.msgpack": flax.serialization.to_bytes(jax.device_get(params)),
-        "metrics.json": json.dumps(metrics, indent=1, default=float).encode(),
+        "config.json": io.json_bytes(config),
+        "obs_layout.json": observations.layout_json(teacher_run.env),
+        "params.msgpack": io.to_msgpack(params),
+        "metrics.json": io.json_bytes(metrics),
     }
-    return teacher_ckpt.write_dir(path, files)
+    return io.write_dir(path, files)
 
 
-def read_config(path: pathlib.Path) -> tuple[StudentRun, TeacherRun, str, dict[str, list[tuple[str, int]]]]:
+def read_config(path: pathlib.Path) -> tuple[StudentRun, TeacherRun, str, observations.Layout]:
     """(student run, teacher run, kind, layout) of a student checkpoint, with one-line errors."""
     path = pathlib.Path(path)
-    files = teacher_ckpt.read_json_files(path, FILES, describe())
-    config, layout = files["config.json"], files["obs_layout.json"]
-    teacher_ckpt.check_header(path, config, KINDS, describe())
+    files = io.read_json_files(path, FILES, describe())
+    config = files["config.json"]
+    io.check_header(path, config, KINDS, describe())
+    version = config["format_version"]
     try:
-        run = configio.from_dict(StudentRun, config["run"], "run")
-        teacher_run = configio.from_dict(TeacherRun, config["teacher_run"], "teacher_run")
+        run = configio.from_dict(StudentRun, upgrade_run(config["run"], version), "run")
+        teacher_run = configio.from_dict(TeacherRun, upgrade_teacher_run(config["teacher_run"], version), "teacher_run")
     except (ConfigError, TypeError, KeyError) as e:
         raise CheckpointError(f"checkpoint {path} has a config this code cannot read: {e}") from e
-    return run, teacher_run, config["kind"], {k: [(n, int(s)) for n, s in v] for k, v in layout.items()}
+    return run, teacher_run, config["kind"], observations.parse_layout(files["obs_layout.json"])
 
 
 def template(run: StudentRun, teacher_run: TeacherRun) -> tuple[networks.Student, networks.StudentParams]:
@@ -87,7 +97,7 @@ class Student:
     run: StudentRun
     teacher_run: TeacherRun
     kind: str
-    layout: dict[str, list[tuple[str, int]]]
+    layout: observations.Layout
     params: networks.StudentParams
     apply: Callable[[networks.StudentParams, jax.Array], tuple[jax.Array, jax.Array]]
 
@@ -96,12 +106,43 @@ def load_student(path: str | pathlib.Path) -> Student:
     path = pathlib.Path(path)
     run, teacher_run, kind, layout = read_config(path)
     net, tmpl = template(run, teacher_run)
-    params = teacher_ckpt.restore_checked(tmpl, path)
-    return Student(run, teacher_run, kind, layout, jax.tree.map(jnp.asarray, params), jax.jit(networks.make_apply(net)))
+    params = io.restore_checked(tmpl, path)
+    return Student(run, teacher_run, kind, layout, jax.device_put(params), jax.jit(networks.make_apply(net)))
+
+
+# Iterates of a run directory -------------------------------------------------------------------------------------
+
+
+def iterate_dir(run_dir: pathlib.Path, j: int) -> pathlib.Path:
+    return pathlib.Path(run_dir) / f"iterate_{j:03d}"
+
+
+def save_iterate(
+    run_dir: pathlib.Path,
+    j: int,
+    run: StudentRun,
+    teacher_run: TeacherRun,
+    params: networks.StudentParams | None,
+    metrics: dict[str, Any],
+) -> None:
+    """Write iterate j (params None: only rewrite its metrics.json, once its score is in)."""
+    path = iterate_dir(run_dir, j)
+    if params is None:
+        io.atomic_write(path / "metrics.json", io.json_bytes(metrics))
+    elif not path.exists():
+        save(path, run, teacher_run, params, metrics)
+
+
+def load_iterates(
+    run_dir: pathlib.Path, run: StudentRun, teacher_run: TeacherRun, iterates: Iterable[int]
+) -> list[networks.StudentParams]:
+    """The saved params of these iterates (one template for all of them)."""
+    _, tmpl = template(run, teacher_run)
+    return [io.restore_checked(tmpl, iterate_dir(run_dir, int(j))) for j in iterates]
 
 
 class StudentEvalPolicy:
-    """A student as an evaluation policy (envs.evaluation.Policy): keeps each episode's proprio history."""
+    """A student as an evaluation policy (evaluation.Policy): keeps each episode's proprio history."""
 
     def __init__(self, path: str | pathlib.Path) -> None:
         self.student = load_student(path)

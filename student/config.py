@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from dataclasses import dataclass, field
+from typing import Literal
 
-from envs.config import ConfigError, EnvConfig
+from common.errors import check
+from envs.config import EnvConfig
 
-BETA_SCHEDULES = ("indicator", "exponential", "linear", "constant")
-LEVELS = ("uniform", "curriculum")
+Mode = Literal["dagger", "bc"]
+Levels = Literal["uniform", "curriculum"]
+BetaSchedule = Literal["indicator", "exponential", "linear", "constant"]
 
 
 @dataclass(frozen=True)
@@ -35,20 +39,18 @@ class StudentNetworkConfig:
 class DaggerConfig:
     """DAgger (Ross et al. 2011) with the teacher as expert."""
 
-    mode: str = "dagger"
+    mode: Mode = "dagger"
     """`dagger` (the mixture drives) or `bc` (the teacher drives every rollout: behaviour cloning, same budget)."""
-    num_envs: int = 4096
-    """Parallel envs of each rollout."""
     rollout_length: int = 100
     """Steps per env per iteration; D_i holds num_envs * rollout_length labelled frames."""
-    levels: str = "uniform"
+    levels: Levels = "uniform"
     """Terrain levels of the rollouts: `uniform` keeps every env at a level drawn uniformly from all of them
     (curriculum off), so the student visits the hard terrain it is evaluated on; `curriculum` uses the
     teacher's (envs start at levels 0..max_init_level and move up as they succeed)."""
     iterations: int = 15
     """DAgger iterations N (the first is behaviour cloning when beta_1 = 1). 15 x 4096 envs x 100 steps = 6.1M
     env steps, 4.1% of the shipped teacher's, 2.3 min on one H100 with compiling (checkpoints/student)."""
-    beta_schedule: str = "indicator"
+    beta_schedule: BetaSchedule = "indicator"
     """`indicator` (beta_1 = 1, then 0), `exponential` (p^(i-1)), `linear` (1 -> 0 over the run), `constant`."""
     beta_p: float = 0.5
     """p of the exponential schedule, or the value of the constant one."""
@@ -94,6 +96,8 @@ class StudentRun:
 
     teacher: str = "checkpoints/teacher"
     """Teacher checkpoint directory; the student uses its env config."""
+    num_envs: int = 4096
+    """Parallel envs of each DAgger rollout."""
     dagger: DaggerConfig = field(default_factory=DaggerConfig)
     network: StudentNetworkConfig = field(default_factory=StudentNetworkConfig)
     seed: int = 0
@@ -117,7 +121,6 @@ def smoke(run: StudentRun) -> StudentRun:
     iterations = 2 if run.dagger.iterations == DaggerConfig().iterations else run.dagger.iterations
     d = dataclasses.replace(
         run.dagger,
-        num_envs=4,
         rollout_length=64,
         iterations=iterations,
         buffer_frames=4096,
@@ -131,7 +134,7 @@ def smoke(run: StudentRun) -> StudentRun:
         holdout_fraction=0.25,
     )
     n = dataclasses.replace(run.network, history_len=8, channels=16, dilations=(1, 2))
-    return dataclasses.replace(run, dagger=d, network=n, smoke=False)
+    return dataclasses.replace(run, num_envs=4, dagger=d, network=n, smoke=False)
 
 
 def beta(cfg: DaggerConfig, i: int) -> float:
@@ -147,55 +150,51 @@ def beta(cfg: DaggerConfig, i: int) -> float:
     return cfg.beta_p
 
 
-def _check(ok: bool, name: str, message: str) -> None:
-    if not ok:
-        raise ConfigError(f"{name}: {message}")
-
-
 def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
     """Raise ConfigError naming the first invalid field; `episode_steps` bounds the history length."""
     d, n = run.dagger, run.network
-    _check(d.mode in ("dagger", "bc"), "dagger.mode", f"must be 'dagger' or 'bc', got {d.mode!r}")
-    _check(d.levels in LEVELS, "dagger.levels", f"must be one of {LEVELS}, got {d.levels!r}")
-    _check(d.beta_schedule in BETA_SCHEDULES, "dagger.beta_schedule", f"must be one of {BETA_SCHEDULES}")
-    _check(0.0 <= d.beta_p <= 1.0, "dagger.beta_p", f"beta must be in [0, 1] (e.g. 0.5), got {d.beta_p}")
-    positive = ("num_envs", "rollout_length", "iterations", "minibatch_size", "eval_envs", "eval_steps", "score_batch")
+    for name, choices in (("mode", Mode), ("levels", Levels), ("beta_schedule", BetaSchedule)):
+        allowed = typing.get_args(choices)  # the CLI checks these; a config built in Python is checked here
+        check(getattr(d, name) in allowed, f"dagger.{name}", f"must be one of {allowed}, got {getattr(d, name)!r}")
+    check(0.0 <= d.beta_p <= 1.0, "dagger.beta_p", f"beta must be in [0, 1] (e.g. 0.5), got {d.beta_p}")
+    check(run.num_envs >= 1, "num_envs", f"must be a positive integer, got {run.num_envs}")
+    positive = ("rollout_length", "iterations", "minibatch_size", "eval_envs", "eval_steps", "score_batch")
     for name in positive:
         value = getattr(d, name)
-        _check(value >= 1, f"dagger.{name}", f"must be a positive integer, got {value}")
-    _check(d.num_epochs > 0, "dagger.num_epochs", f"must be > 0 (e.g. 4), got {d.num_epochs}")
-    _check(d.learning_rate > 0, "dagger.learning_rate", f"must be > 0 (e.g. 5e-4), got {d.learning_rate}")
-    _check(d.student_noise >= 0, "dagger.student_noise", f"must be >= 0, got {d.student_noise}")
-    _check(d.latent_coef >= 0 and d.proximal_coef >= 0, "dagger.latent_coef", "latent/proximal coefs must be >= 0")
-    _check(0.0 < d.holdout_fraction < 1.0, "dagger.holdout_fraction", f"must be in (0, 1), got {d.holdout_fraction}")
-    hold_envs = int(math.ceil(d.holdout_fraction * d.num_envs))
-    train_envs = d.num_envs - hold_envs
-    _check(train_envs >= 1, "dagger.holdout_fraction", "leaves no env to train on; lower it or add envs")
-    _check(
+        check(value >= 1, f"dagger.{name}", f"must be a positive integer, got {value}")
+    check(d.num_epochs > 0, "dagger.num_epochs", f"must be > 0 (e.g. 4), got {d.num_epochs}")
+    check(d.learning_rate > 0, "dagger.learning_rate", f"must be > 0 (e.g. 5e-4), got {d.learning_rate}")
+    check(d.student_noise >= 0, "dagger.student_noise", f"must be >= 0, got {d.student_noise}")
+    check(d.latent_coef >= 0 and d.proximal_coef >= 0, "dagger.latent_coef", "latent/proximal coefs must be >= 0")
+    check(0.0 < d.holdout_fraction < 1.0, "dagger.holdout_fraction", f"must be in (0, 1), got {d.holdout_fraction}")
+    hold_envs = int(math.ceil(d.holdout_fraction * run.num_envs))
+    train_envs = run.num_envs - hold_envs
+    check(train_envs >= 1, "dagger.holdout_fraction", "leaves no env to train on; lower it or add envs")
+    check(
         hold_envs >= 1,
         "dagger.holdout_fraction",
         "must hold out at least one env (e.g. 0.05): the held-out loss and the regret matrix are measured on it",
     )
-    _check(
+    check(
         d.buffer_frames >= train_envs * d.rollout_length,
         "dagger.buffer_frames",
         f"must hold at least one iteration ({train_envs * d.rollout_length} frames), got {d.buffer_frames}",
     )
-    _check(n.history_len >= 1, "network.history_len", f"must be >= 1 (e.g. 50), got {n.history_len}")
+    check(n.history_len >= 1, "network.history_len", f"must be >= 1 (e.g. 50), got {n.history_len}")
     if episode_steps is not None:
-        _check(
+        check(
             n.history_len <= episode_steps,
             "network.history_len",
             f"{n.history_len} frames is longer than an episode ({episode_steps} steps); e.g. 50",
         )
-    _check(n.channels >= 1 and n.kernel >= 1, "network.channels", "channels and kernel must be >= 1")
-    _check(all(x >= 1 for x in n.dilations), "network.dilations", f"must be >= 1, got {n.dilations}")
-    _check(
+    check(n.channels >= 1 and n.kernel >= 1, "network.channels", "channels and kernel must be >= 1")
+    check(all(x >= 1 for x in n.dilations), "network.dilations", f"must be >= 1, got {n.dilations}")
+    check(
         n.head_from_teacher or not n.freeze_head,
         "network.freeze_head",
         "freezes the head at the teacher's policy MLP, so it needs network.head_from_teacher (drop one of them)",
     )
-    _check(run.save_buffer_mb >= 0, "save_buffer_mb", f"must be >= 0, got {run.save_buffer_mb}")
+    check(run.save_buffer_mb >= 0, "save_buffer_mb", f"must be >= 0, got {run.save_buffer_mb}")
     return run
 
 

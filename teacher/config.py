@@ -9,7 +9,8 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import envs
-from envs.config import ConfigError, EnvConfig
+from common.errors import check
+from envs.config import EnvConfig
 
 
 @dataclass(frozen=True)
@@ -34,8 +35,6 @@ class NetworkConfig:
 class PPOConfig:
     """PPO hyperparameters (legged_gym / rsl_rl defaults unless noted)."""
 
-    num_envs: int = 4096
-    """Parallel envs."""
     unroll_length: int = 24
     """Env steps per env per update; the batch is num_envs * unroll_length."""
     num_epochs: int = 5
@@ -71,6 +70,8 @@ class TeacherRun:
     """One teacher training run."""
 
     env: EnvConfig = field(default_factory=envs.rough)
+    num_envs: int = 4096
+    """Parallel envs."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     network: NetworkConfig = field(default_factory=NetworkConfig)
     total_steps: int = 150_000_000
@@ -87,15 +88,13 @@ class TeacherRun:
     """Write a checkpoint every this many updates (and at the end)."""
     log_every: int = 5
     """Log metrics every this many updates."""
-    eval_envs: int = 0
-    """Envs for the final evaluation summary in MJX (0 = num_envs)."""
     smoke: bool = False
     """A tiny preset that runs end to end on a CPU in 1-2 minutes (overrides sizes)."""
 
     @property
     def batch_size(self) -> int:
         """Env steps per update."""
-        return self.ppo.num_envs * self.ppo.unroll_length
+        return self.num_envs * self.ppo.unroll_length
 
     @property
     def num_updates(self) -> int:
@@ -107,12 +106,13 @@ def smoke(run: TeacherRun) -> TeacherRun:
     """Shrink a run to CPU scale: 4 envs on small maps, 2 updates of 8 steps (more if --total-steps is set).
 
     The env keeps the run's own settings (`--env.*` flags) and only gets smaller maps and episodes."""
-    ppo = dataclasses.replace(run.ppo, num_envs=4, unroll_length=8, num_epochs=2, num_minibatches=2)
+    ppo = dataclasses.replace(run.ppo, unroll_length=8, num_epochs=2, num_minibatches=2)
     net = dataclasses.replace(run.network, encoder_hidden=(32,), policy_hidden=(32, 32), critic_hidden=(32, 32))
     steps = 64 if run.total_steps == TeacherRun().total_steps else run.total_steps
     return dataclasses.replace(
         run,
         env=envs.smoke(run.env),
+        num_envs=4,
         ppo=ppo,
         network=net,
         total_steps=steps,
@@ -122,37 +122,33 @@ def smoke(run: TeacherRun) -> TeacherRun:
     )
 
 
-def _check(ok: bool, name: str, message: str) -> None:
-    if not ok:
-        raise ConfigError(f"{name}: {message}")
-
-
 def validate(run: TeacherRun) -> TeacherRun:
     """Raise ConfigError naming the first invalid field."""
     envs.validate(run.env)
     p, n = run.ppo, run.network
-    for name in ("num_envs", "unroll_length", "num_epochs", "num_minibatches"):
+    check(run.num_envs >= 1, "num_envs", f"must be a positive integer, got {run.num_envs}")
+    for name in ("unroll_length", "num_epochs", "num_minibatches"):
         value = getattr(p, name)
-        _check(value >= 1, f"ppo.{name}", f"must be a positive integer, got {value}")
-    _check(
+        check(value >= 1, f"ppo.{name}", f"must be a positive integer, got {value}")
+    check(
         run.batch_size % p.num_minibatches == 0,
         "ppo.num_minibatches",
         f"must divide the batch num_envs * unroll_length = {run.batch_size}; e.g. 4 divides it if num_envs is even, "
         f"got {p.num_minibatches}",
     )
-    _check(p.learning_rate > 0, "ppo.learning_rate", f"must be > 0 (e.g. 1e-3), got {p.learning_rate}")
-    _check(0 < p.discount <= 1, "ppo.discount", f"must be in (0, 1] (e.g. 0.99), got {p.discount}")
-    _check(0 <= p.gae_lambda <= 1, "ppo.gae_lambda", f"must be in [0, 1] (e.g. 0.95), got {p.gae_lambda}")
-    _check(p.clip_epsilon > 0, "ppo.clip_epsilon", f"must be > 0 (e.g. 0.2), got {p.clip_epsilon}")
-    _check(p.desired_kl > 0, "ppo.desired_kl", f"must be > 0 (e.g. 0.01), got {p.desired_kl}")
-    _check(p.max_grad_norm > 0, "ppo.max_grad_norm", f"must be > 0 (e.g. 1.0), got {p.max_grad_norm}")
-    _check(n.latent_size >= 1, "network.latent_size", f"must be >= 1 (e.g. 32), got {n.latent_size}")
+    check(p.learning_rate > 0, "ppo.learning_rate", f"must be > 0 (e.g. 1e-3), got {p.learning_rate}")
+    check(0 < p.discount <= 1, "ppo.discount", f"must be in (0, 1] (e.g. 0.99), got {p.discount}")
+    check(0 <= p.gae_lambda <= 1, "ppo.gae_lambda", f"must be in [0, 1] (e.g. 0.95), got {p.gae_lambda}")
+    check(p.clip_epsilon > 0, "ppo.clip_epsilon", f"must be > 0 (e.g. 0.2), got {p.clip_epsilon}")
+    check(p.desired_kl > 0, "ppo.desired_kl", f"must be > 0 (e.g. 0.01), got {p.desired_kl}")
+    check(p.max_grad_norm > 0, "ppo.max_grad_norm", f"must be > 0 (e.g. 1.0), got {p.max_grad_norm}")
+    check(n.latent_size >= 1, "network.latent_size", f"must be >= 1 (e.g. 32), got {n.latent_size}")
     for name in ("encoder_hidden", "policy_hidden", "critic_hidden"):
         sizes = getattr(n, name)
-        _check(all(s >= 1 for s in sizes), f"network.{name}", f"layer sizes must be >= 1, got {sizes}")
-    _check(n.init_std > 0 and n.min_std > 0, "network.init_std", "init_std and min_std must be > 0")
-    _check(run.total_steps >= 1, "total_steps", f"must be >= 1, got {run.total_steps}")
-    _check(run.checkpoint_every >= 1, "checkpoint_every", f"must be >= 1 (e.g. 50), got {run.checkpoint_every}")
-    _check(run.log_every >= 1, "log_every", f"must be >= 1 (e.g. 5), got {run.log_every}")
-    _check(run.max_minutes >= 0, "max_minutes", f"must be >= 0, got {run.max_minutes}")
+        check(all(s >= 1 for s in sizes), f"network.{name}", f"layer sizes must be >= 1, got {sizes}")
+    check(n.init_std > 0 and n.min_std > 0, "network.init_std", "init_std and min_std must be > 0")
+    check(run.total_steps >= 1, "total_steps", f"must be >= 1, got {run.total_steps}")
+    check(run.checkpoint_every >= 1, "checkpoint_every", f"must be >= 1 (e.g. 50), got {run.checkpoint_every}")
+    check(run.log_every >= 1, "log_every", f"must be >= 1 (e.g. 5), got {run.log_every}")
+    check(run.max_minutes >= 0, "max_minutes", f"must be >= 0, got {run.max_minutes}")
     return run

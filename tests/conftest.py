@@ -16,9 +16,9 @@ os.environ.setdefault("JAX_PLATFORMS", "cpu")
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(pathlib.Path(__file__).parents[1] / ".pytest_cache" / "jax"))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 # XLA:CPU's classic emitters compile MJX programs in a third to a half less time, and without LLVM's optimisations
-# in half again, at a run-time price that the tests' short runs never pay back (envs/xla_cpu.py); subprocesses
+# in half again, at a run-time price that the tests' short runs never pay back (common/xla_cpu.py); subprocesses
 # inherit the flags. A test that times a program compiles it with OPTIMISED.
-from envs import xla_cpu  # noqa: E402
+from common import xla_cpu  # noqa: E402
 
 xla_cpu.use_classic_cpu_emitters()
 xla_cpu.use_unoptimised_codegen()
@@ -27,6 +27,7 @@ OPTIMISED = {"xla_backend_optimization_level": 2}  # jax.jit's compiler_options 
 import dataclasses  # noqa: E402
 
 import jax  # noqa: E402
+import jax.monitoring  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import pytest  # noqa: E402
 
@@ -35,6 +36,23 @@ from student.config import StudentRun  # noqa: E402
 
 NUM_ENVS = 4
 TRAIN_PY = pathlib.Path(__file__).parents[1] / "train.py"
+
+# Every JAX program this process lowers to XLA (a jit's first call per signature, or `.lower()`), counted: tests
+# of error paths check that the error came before anything was compiled.
+_LOWERINGS = [0]
+
+
+def _count_lowering(event: str, duration: float, **kwargs: object) -> None:
+    if event == "/jax/core/compile/jaxpr_to_mlir_module_duration":
+        _LOWERINGS[0] += 1
+
+
+jax.monitoring.register_event_duration_secs_listener(_count_lowering)
+
+
+def lowerings() -> int:
+    """JAX programs lowered in this process so far."""
+    return _LOWERINGS[0]
 
 
 class Background:

@@ -23,12 +23,12 @@ def test_demo_without_a_teacher_tours_the_env(
     """The demo's fallback, in-process and in the test env, whose compiled programs come from JAX's cache (through
     the CLI in the rough env this test took 93 s on the 2-core CPU, 21 s now); `train.py demo` itself is run end to
     end by the next test."""
-    import envs.demo
-    from student import demo
+    import envs.tour
+    from pipeline import demo
     from tests.conftest import smoke_config
 
-    real = envs.demo.tour
-    monkeypatch.setattr(envs.demo, "tour", lambda: real(smoke_config()))
+    real = envs.tour.tour
+    monkeypatch.setattr(envs.tour, "tour", lambda: real(smoke_config()))
     demo.run(tmp_path)
     out = capsys.readouterr().out
     assert "No shipped teacher" in out
@@ -81,7 +81,7 @@ def test_eval_with_a_bad_height_map_is_one_line(tmp_path: pathlib.Path) -> None:
 @pytest.mark.slow
 def test_eval_writes_reports(tmp_path: pathlib.Path, dummy_teacher: pathlib.Path) -> None:
     """`train.py eval` of a checkpoint and the standing policy in C MuJoCo and MJX, in the checkpoint's env. The
-    suite and env are those of tests/envs/test_evaluation.py's MJX test, whose compiled programs JAX's cache holds."""
+    suite and env are those of tests/evaluation/test_runner.py's MJX test, whose compiled programs JAX's cache holds."""
     out = run(
         "eval",
         "--policy",
@@ -113,7 +113,7 @@ def test_eval_names_what_differs_between_the_policies_env_configs(
     import json
     import shutil
 
-    from student.policies import policy_factories
+    from pipeline.policies import policy_factories
 
     other = tmp_path / "teacher_10ms"
     shutil.copytree(ROOT / "checkpoints" / "teacher", other)

@@ -16,7 +16,6 @@ import signal
 import subprocess
 import sys
 import textwrap
-import time
 
 import jax
 import jax.numpy as jnp
@@ -24,10 +23,12 @@ import numpy as np
 import pytest
 
 import envs
+from common import checkpoint as io
+from common.errors import CheckpointError, ConfigError
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 from teacher.config import TeacherRun
-from tests.conftest import train_cli, train_main
+from tests.conftest import lowerings, train_cli, train_main
 
 ROOT = pathlib.Path(__file__).parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu"}
@@ -76,7 +77,7 @@ def test_corrupt_checkpoints_are_clear_errors_and_touch_nothing(
         shutil.copytree(teacher_run_dir / "checkpoint_000002", ckpt)
         damage(ckpt)
         before = tree_hash(tmp_path)
-        with pytest.raises(teacher_ckpt.CheckpointError, match=expected[name]):
+        with pytest.raises(CheckpointError, match=expected[name]):
             teacher_ckpt.load_teacher(ckpt)
         out = train_main("eval", "--policy", str(ckpt), "--levels", "0", "--seeds", "1")
         assert out.returncode != 0 and "Traceback" not in out.stderr and expected[name] in out.stderr, name
@@ -94,7 +95,7 @@ def test_teacher_layout_differing_from_the_env_names_both() -> None:
     other = dataclasses.replace(envs.smoke(), height_scan_x=(-0.5, 0.5, 11))
     teacher = teacher_ckpt.Teacher(
         run=run,
-        layout={k: list(v) for k, v in envs.observations.layout(run.env).items()},
+        layout=envs.observations.layout_record(run.env),
         params=params,
         policy=None,
         latent=None,
@@ -120,7 +121,7 @@ def test_action_size_mismatch_is_caught_at_load(tmp_path: pathlib.Path) -> None:
     import flax.serialization
 
     (path / "params.msgpack").write_bytes(flax.serialization.to_bytes(params.replace(network={"params": bad})))
-    with pytest.raises(teacher_ckpt.CheckpointError, match="does not match its config"):
+    with pytest.raises(CheckpointError, match="does not match its config"):
         teacher_ckpt.load_teacher(path)
 
 
@@ -130,8 +131,8 @@ def test_action_size_mismatch_is_caught_at_load(tmp_path: pathlib.Path) -> None:
 @pytest.mark.parametrize(
     "args, field",
     [
-        (("teacher", "--ppo.num-envs", "0"), "ppo.num_envs"),
-        (("teacher", "--ppo.num-envs", "10", "--ppo.num-minibatches", "7"), "ppo.num_minibatches"),
+        (("teacher", "--num-envs", "0"), "num_envs"),
+        (("teacher", "--num-envs", "10", "--ppo.num-minibatches", "7"), "ppo.num_minibatches"),
         (("student", "--teacher", "T", "--dagger.beta-p", "1.5"), "dagger.beta_p"),
         (("teacher", "--env.ctrl-dt", "0.013"), "ctrl_dt"),
     ],
@@ -142,16 +143,16 @@ def test_invalid_values_name_the_field_before_compiling(args: tuple, field: str,
         _, params = teacher_ckpt.template(run)
         teacher_ckpt.save(tmp_path / "T", run, params, {})
         args = tuple(str(tmp_path / "T") if a == "T" else a for a in args)
-    t0 = time.perf_counter()
+    before = lowerings()
     out = train_main(*args, "--run-dir", str(tmp_path / "run"))
     assert out.returncode != 0 and field in out.stderr and "Traceback" not in out.stderr, out.stderr[-1500:]
-    assert time.perf_counter() - t0 < 60, "the error came after compiling"
+    assert lowerings() == before, "the error came after a JAX program was compiled"
 
 
 def test_a_new_run_refuses_a_directory_with_an_earlier_runs_checkpoints(
     teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
 ) -> None:
-    from student import dagger
+    from student import train as student_train
     from student.config import StudentRun
     from teacher import train as teacher_train
 
@@ -161,22 +162,21 @@ def test_a_new_run_refuses_a_directory_with_an_earlier_runs_checkpoints(
     teacher = str(teacher_run_dir / "checkpoint_000002")
     for run_dir, start in (
         (teacher_run_dir, lambda: teacher_train.run(TeacherRun(smoke=True, run_dir=str(teacher_run_dir)))),
-        (student_dir, lambda: dagger.run(StudentRun(teacher=teacher, smoke=True, run_dir=str(student_dir)))),
+        (student_dir, lambda: student_train.run(StudentRun(teacher=teacher, smoke=True, run_dir=str(student_dir)))),
     ):
-        before = tree_hash(run_dir)
-        t0 = time.perf_counter()
+        before, programs = tree_hash(run_dir), lowerings()
         with pytest.raises(SystemExit, match=f"{run_dir} holds an earlier run .*--resume"):
             start()  # (train.py prints a SystemExit's message as one line, without a traceback)
-        assert time.perf_counter() - t0 < 30, "the error came after compiling"
+        assert lowerings() == programs, "the error came after a JAX program was compiled"
         assert tree_hash(run_dir) == before
 
 
 def test_unknown_flags_and_keys_are_errors() -> None:
     out = train_main("teacher", "--ppo.num-env", "8")
     assert out.returncode != 0 and "num-env" in out.stderr
-    from envs.configio import from_dict
+    from common.configio import from_dict
 
-    with pytest.raises(envs.ConfigError, match="unknown key"):
+    with pytest.raises(ConfigError, match="unknown key"):
         from_dict(TeacherRun, {"seed": 1, "sede": 2})
 
 
@@ -187,19 +187,21 @@ def test_unknown_flags_and_keys_are_errors() -> None:
 def test_disk_full_during_a_save_keeps_the_previous_checkpoint(tmp_path: pathlib.Path, monkeypatch) -> None:
     from teacher import train as teacher_train
 
-    calls = {"n": 0}
-    real = teacher_ckpt._fsync_write
+    written: list[str] = []  # files written through the patched function before the disk "filled"
+    real = io._fsync_write
 
     def full_disk(path: pathlib.Path, data: bytes) -> None:
         if "checkpoint_000002" in str(path):
             raise OSError(28, "No space left on device")
-        calls["n"] += 1
+        written.append(pathlib.Path(path).name)
         real(path, data)
 
-    monkeypatch.setattr(teacher_ckpt, "_fsync_write", full_disk)
+    monkeypatch.setattr(io, "_fsync_write", full_disk)
     with pytest.raises(SystemExit, match="No space left on device.*checkpoint_000001 is intact"):
         teacher_train.run(TeacherRun(smoke=True, run_dir=str(tmp_path)))
-    assert teacher_ckpt.latest(tmp_path).name == "checkpoint_000001"
+    assert io.latest(tmp_path).name == "checkpoint_000001"
+    # Checkpoint 1 and its LATEST pointer went through the patched writer, so checkpoint 2's files did too.
+    assert {"params.msgpack", "config.json"} <= set(written) and any(n.startswith(".LATEST") for n in written)
     assert not (tmp_path / "checkpoint_000002").exists()
     teacher_ckpt.load_teacher(tmp_path / "checkpoint_000001")
 
@@ -230,7 +232,7 @@ def test_nan_stops_training_and_names_the_last_good_checkpoint(tmp_path: pathlib
     monkeypatch.setattr(teacher_train.jax, "jit", jit)
     with pytest.raises(SystemExit, match="NaN or inf .* update 2.*checkpoint_000001"):
         teacher_train.run(TeacherRun(smoke=True, run_dir=str(tmp_path)))
-    assert teacher_ckpt.latest(tmp_path).name == "checkpoint_000001"
+    assert io.latest(tmp_path).name == "checkpoint_000001"
     loaded = teacher_ckpt.load_teacher(tmp_path / "checkpoint_000001")
     assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(loaded.params))
 
@@ -252,18 +254,19 @@ def test_sigkill_during_a_save_keeps_the_previous_checkpoint_and_resume_continue
     # training process would spend ~40 s on the CPU tracing and loading its programs before it got there.)
     script = textwrap.dedent(f"""
         import pathlib, time
+        from common import checkpoint as io
         from teacher import checkpoint
         run_dir = pathlib.Path({str(run_dir)!r})
         run, _ = checkpoint.read_config(run_dir / "checkpoint_000002")
         params = checkpoint.read_params(run_dir / "checkpoint_000002", run)
-        real = checkpoint._fsync_write
+        real = io._fsync_write
         def slow(path, data):
             real(path, data)
             print("WRITING", flush=True)
             time.sleep(60)
-        checkpoint._fsync_write = slow
+        io._fsync_write = slow
         checkpoint.save(run_dir / "checkpoint_000003", run, params, {{"update": 3}})
-        checkpoint.atomic_write(run_dir / "LATEST", b"checkpoint_000003")
+        io.point_latest(run_dir, "checkpoint_000003")
     """)
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, env=ENV, cwd=ROOT)
     for line in proc.stdout:
@@ -271,13 +274,13 @@ def test_sigkill_during_a_save_keeps_the_previous_checkpoint_and_resume_continue
             break
     os.kill(proc.pid, signal.SIGKILL)
     assert proc.wait() == -signal.SIGKILL  # killed mid-save, not finished
-    assert teacher_ckpt.latest(run_dir).name == "checkpoint_000002"
+    assert io.latest(run_dir).name == "checkpoint_000002"
     assert not (run_dir / "checkpoint_000003").exists()
     teacher_ckpt.load_teacher(run_dir / "checkpoint_000002")
     # `train.py teacher --resume`, as a user continues a killed run
     out = train_cli("teacher", "--smoke", "--run-dir", str(run_dir), "--resume", "--total-steps", "96")
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "resumed from" in out.stdout and teacher_ckpt.latest(run_dir).name == "checkpoint_000003"
+    assert "resumed from" in out.stdout and io.latest(run_dir).name == "checkpoint_000003"
 
 
 # 10: resume determinism ------------------------------------------------------------------------------------
@@ -323,13 +326,13 @@ def test_student_resume_gives_the_uninterrupted_parameters(
 ) -> None:
     import shutil
 
-    from student import dagger
-    from tests.conftest import DISTILL_ITERATIONS, distill_run
+    from student import train as student_train
+    from tests.conftest import distill_run
 
     straight, resumed = distilled["dir"], tmp_path / "resumed"  # the first is only read
 
     def run(iterations: int, resume: bool = False) -> None:
-        dagger.run(distill_run(dummy_teacher, resumed, iterations=iterations, resume=resume))
+        student_train.run(distill_run(dummy_teacher, resumed, iterations=iterations, resume=resume))
 
     def scores(run_dir: pathlib.Path) -> list[float]:
         """Each iterate's task score in the run's metrics.csv, checked against the iterates' own metrics.json."""
@@ -345,7 +348,7 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     # match exactly. (Scored alone instead, an iterate's chaotic rollout can drift by a percent from the same
     # rollout batched with another: the vmapped program's floating-point order differs, and on some CPUs that
     # showed.)
-    assert DISTILL_ITERATIONS == 3
+    assert len(distilled["rows"]) == 4  # the sequence below is built for a 3-iteration run: iterates 1..4
     run(2)  # iterates 1, 2 scored in one rollout; 3 alone (padded) at the end
     # As if a run had saved iterate 4 and died before its resume state: resume must write iterate 4 anew.
     shutil.copytree(resumed / "iterate_001", resumed / "iterate_004")

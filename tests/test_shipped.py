@@ -20,7 +20,7 @@ def test_the_shipped_checkpoints_are_found() -> None:
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: str(p.relative_to(ROOT / "checkpoints")))
 def test_a_shipped_checkpoint_loads_and_acts(path: pathlib.Path) -> None:
-    from student.policies import policy_factories
+    from pipeline.policies import policy_factories
 
     env_cfg, factories = policy_factories((str(path),))  # checks the layout against the checkpoint's env
     (factory,) = factories.values()

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import envs
+from common.errors import ConfigError
 from envs import observations, randomize, rewards
 from tests.conftest import NUM_ENVS, all_types
 
@@ -133,7 +134,7 @@ def test_actions_move_the_robot_and_pushes_happen(env: envs.Go1Env, rollout: dic
 def test_invalid_config_names_the_field(bad: dict) -> None:
     import dataclasses
 
-    with pytest.raises(envs.ConfigError, match=next(iter(bad))):
+    with pytest.raises(ConfigError, match=next(iter(bad))):
         envs.validate(dataclasses.replace(envs.rough(), **bad))
 
 
@@ -157,7 +158,7 @@ def test_invalid_nested_field_names_the_field(section: str, field: str, value: o
 
     cfg = envs.rough()
     bad = dataclasses.replace(cfg, **{section: dataclasses.replace(getattr(cfg, section), **{field: value})})
-    with pytest.raises(envs.ConfigError, match=f"{section}.{field}"):
+    with pytest.raises(ConfigError, match=f"{section}.{field}"):
         envs.validate(bad)
 
 
@@ -186,5 +187,5 @@ def test_unknown_reward_term_is_an_error() -> None:
 
     cfg = envs.rough()
     bad = dataclasses.replace(cfg, rewards=dataclasses.replace(cfg.rewards, scales={"trackin_lin_vel": 1.0}))
-    with pytest.raises(envs.ConfigError, match="trackin_lin_vel"):
+    with pytest.raises(ConfigError, match="trackin_lin_vel"):
         envs.validate(bad)

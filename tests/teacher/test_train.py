@@ -14,18 +14,18 @@ import pytest
 from brax.training.acme import running_statistics, specs
 
 import envs
-from envs.toy import ToyEnv
+from common import checkpoint as io
+from common.errors import CheckpointError, ConfigError
 from teacher import checkpoint, networks
 from teacher.config import NetworkConfig, PPOConfig, TeacherRun, validate
-from teacher.train import make_train
+from teacher.ppo import make_train
+from tests.toy import ToyEnv
 
 
 def toy_run(**ppo: float) -> TeacherRun:
-    p = PPOConfig(
-        num_envs=64, unroll_length=16, num_epochs=4, num_minibatches=4, learning_rate=3e-3, entropy_coef=0.0, **ppo
-    )
+    p = PPOConfig(unroll_length=16, num_epochs=4, num_minibatches=4, learning_rate=3e-3, entropy_coef=0.0, **ppo)
     net = NetworkConfig(encoder_hidden=(32,), latent_size=8, policy_hidden=(64,), critic_hidden=(64,), init_std=0.5)
-    return TeacherRun(env=envs.smoke(), ppo=p, network=net)
+    return TeacherRun(env=envs.smoke(), num_envs=64, ppo=p, network=net)
 
 
 def train_toy(updates: int, seed: int = 0, **ppo: float) -> tuple:
@@ -111,43 +111,43 @@ def test_checkpoint_round_trip_gives_identical_actions(tmp_path: pathlib.Path) -
     expected, z = jax.jit(checkpoint.make_inference(net))(params, obs)
     np.testing.assert_array_equal(np.asarray(teacher.policy(obs)), np.asarray(expected))
     np.testing.assert_array_equal(np.asarray(teacher.latent(obs)), np.asarray(z))
-    assert teacher.layout["privileged"] == list(envs.observations.layout(run.env)["privileged"])
-    with pytest.raises(checkpoint.CheckpointError, match="already exists"):
+    assert teacher.layout == envs.observations.layout_record(run.env)
+    with pytest.raises(CheckpointError, match="already exists"):
         checkpoint.save(path, run, params, {})
 
 
 def test_missing_and_corrupt_checkpoints_are_clear_errors(tmp_path: pathlib.Path) -> None:
-    with pytest.raises(checkpoint.CheckpointError, match="no checkpoint at .*config.json"):
+    with pytest.raises(CheckpointError, match="no checkpoint at .*config.json"):
         checkpoint.load_teacher(tmp_path / "nope")
     run = validate(toy_run())
     _, params = checkpoint.template(run)
     path = checkpoint.save(tmp_path / "ckpt", run, params, {})
     data = (path / "params.msgpack").read_bytes()
     (path / "params.msgpack").write_bytes(data[: len(data) // 2])
-    with pytest.raises(checkpoint.CheckpointError, match="params.msgpack is corrupt"):
+    with pytest.raises(CheckpointError, match="params.msgpack is corrupt"):
         checkpoint.load_teacher(path)
     cfg = json.loads((path / "config.json").read_text())
     (path / "config.json").write_text(json.dumps({**cfg, "format_version": 99}))
-    with pytest.raises(checkpoint.CheckpointError, match="format version 99"):
+    with pytest.raises(CheckpointError, match="format version 99"):
         checkpoint.load_teacher(path)
     (path / "config.json").unlink()
-    with pytest.raises(checkpoint.CheckpointError, match="missing config.json"):
+    with pytest.raises(CheckpointError, match="missing config.json"):
         checkpoint.load_teacher(path)
     # A resume file that does not match this version's state: the error names both causes and both ways out.
     template = {"step": np.zeros(3, np.float32)}
-    with pytest.raises(checkpoint.CheckpointError, match="no resume.msgpack"):
+    with pytest.raises(CheckpointError, match="no resume.msgpack"):
         checkpoint.read_resume(path, template)
     (path / "resume.msgpack").write_bytes(flax.serialization.to_bytes({"other": np.zeros(2, np.float32)}))
-    with pytest.raises(checkpoint.CheckpointError, match="corrupt, or was written by another version.*new run"):
+    with pytest.raises(CheckpointError, match="corrupt, or was written by another version.*new run"):
         checkpoint.read_resume(path, template)
 
 
 def test_invalid_ppo_config_names_the_field() -> None:
-    bad = dataclasses.replace(TeacherRun(), ppo=dataclasses.replace(PPOConfig(), num_envs=10, num_minibatches=7))
-    with pytest.raises(envs.ConfigError, match="ppo.num_minibatches"):
+    bad = dataclasses.replace(TeacherRun(), num_envs=10, ppo=dataclasses.replace(PPOConfig(), num_minibatches=7))
+    with pytest.raises(ConfigError, match="ppo.num_minibatches"):
         validate(bad)
-    with pytest.raises(envs.ConfigError, match="ppo.num_envs"):
-        validate(dataclasses.replace(TeacherRun(), ppo=dataclasses.replace(PPOConfig(), num_envs=0)))
+    with pytest.raises(ConfigError, match="num_envs"):
+        validate(dataclasses.replace(TeacherRun(), num_envs=0))
 
 
 def test_smoke_shrinks_the_env_but_keeps_the_users_flags() -> None:
@@ -168,7 +168,7 @@ def test_smoke_shrinks_the_env_but_keeps_the_users_flags() -> None:
 def test_cli_smoke_trains_checkpoints(teacher_run_dir: pathlib.Path) -> None:
     """`train.py teacher --smoke` (the fixture runs it; tests/test_reliability.py's SIGKILL test resumes a copy
     of it with `train.py teacher --resume`)."""
-    latest = checkpoint.latest(teacher_run_dir)
+    latest = io.latest(teacher_run_dir)
     assert latest is not None and latest.name == "checkpoint_000002"
     assert (teacher_run_dir / "metrics.csv").read_text().count("\n") == 3  # header + 2 updates
     teacher = checkpoint.load_teacher(latest)

@@ -8,7 +8,7 @@ import types
 import typing
 from typing import Any, TypeVar
 
-from envs.config import ConfigError
+from common.errors import ConfigError
 
 C = TypeVar("C")
 
@@ -26,6 +26,8 @@ def _coerce(tp: Any, value: Any, where: str) -> Any:
         return tuple(value)
     if origin in (typing.Union, types.UnionType):
         return value
+    if origin is typing.Literal and value not in typing.get_args(tp):
+        raise ConfigError(f"{where}: {value!r} is not one of {list(typing.get_args(tp))}")
     if tp is float and isinstance(value, int):
         return float(value)
     return value

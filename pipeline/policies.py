@@ -7,7 +7,10 @@ import json
 import pathlib
 
 import envs
-from envs import configio, evaluation, observations
+from common import configio
+from common.errors import CheckpointError
+from envs import observations
+from evaluation.policy import zero_policy
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 
@@ -20,7 +23,7 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
     env_cfg, factories = None, {}
     for path in paths:
         if path == "zero":
-            factories["zero"] = evaluation.zero_policy
+            factories["zero"] = zero_policy
             continue
         config = pathlib.Path(path) / "config.json"
         try:
@@ -31,7 +34,7 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
             else:
                 loaded = teacher_ckpt.load_teacher(path)
                 run_env, layout, policy_cls = loaded.run.env, loaded.layout, teacher_ckpt.TeacherEvalPolicy
-        except (teacher_ckpt.CheckpointError, json.JSONDecodeError) as e:
+        except (CheckpointError, json.JSONDecodeError) as e:
             raise SystemExit(f"eval: {e}") from None
         if env_cfg is None:
             env_cfg, first = run_env, path
@@ -40,7 +43,7 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
                 f"eval: note: every policy runs in the env config of {first}; {path} was trained with other "
                 f"{', '.join(differ)} (evaluate it alone to see it in its own)"
             )
-        expected = {k: list(v) for k, v in observations.layout(env_cfg).items()}
+        expected = observations.layout_record(env_cfg)
         if layout != expected:
             raise SystemExit(
                 f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "

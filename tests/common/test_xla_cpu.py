@@ -1,4 +1,4 @@
-"""envs.xla_cpu sets its XLA:CPU flag only where it is known to exist and never over a user's own choice."""
+"""common.xla_cpu sets its XLA:CPU flag only where it is known to exist and never over a user's own choice."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import importlib.metadata
 
 import pytest
 
-from envs import xla_cpu
+from common import xla_cpu
 
 
 def test_adds_the_flag_for_a_known_jaxlib(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import pathlib
 import shutil
 
-from envs import evaluation
+from evaluation import report
+from evaluation.run import EvalRun, evaluate
 
 DEMO_MARK = ".lbc-demo"  # marks a directory the demo made, so the next demo may replace it
 
@@ -32,19 +33,18 @@ def run(
     """The demo; `out_dir` receives the fresh student and the evaluation reports."""
     teacher = checkpoints / "teacher"
     if not (teacher / "config.json").is_file():
-        from envs.demo import tour
+        from envs.tour import tour
 
         print(f"No shipped teacher at {teacher}: running the environment tour instead.\n")
         tour()
         print("\n" + GPU_COMMANDS)
         return
     from student.config import DaggerConfig, StudentRun
-    from student.dagger import run as distil
+    from student.train import run as distil
 
     out = pathlib.Path(out_dir)
     print(f"1/2 DAgger on the CPU from {teacher}: {iterations} iterations x {num_envs} envs x 100 steps")
     dagger = DaggerConfig(
-        num_envs=num_envs,
         rollout_length=100,
         iterations=iterations,
         buffer_frames=200_000,
@@ -64,7 +64,8 @@ def run(
         shutil.rmtree(fresh)
     fresh.mkdir(parents=True)
     (fresh / DEMO_MARK).write_text("written by the demo (train.py with no arguments); the next demo replaces it\n")
-    summary = distil(StudentRun(teacher=str(teacher), dagger=dagger, run_dir=str(fresh)))
+    summary = distil(StudentRun(teacher=str(teacher), num_envs=num_envs, dagger=dagger, run_dir=str(fresh)))
+    print(f"fresh student: best iterate {summary['best_iterate']} after {int(summary['env_steps']):,} env steps")
     policies = {"teacher": teacher}
     for name in ("student", "bc"):
         if (checkpoints / name / "config.json").is_file():
@@ -73,12 +74,12 @@ def run(
             print(f"(no shipped {name} checkpoint at {checkpoints / name}: skipped)")
     policies["fresh student"] = fresh / "best"
     print(f"\n2/2 CPU evaluation in C MuJoCo: {', '.join(policies)}")
-    from student.policies import policy_factories
+    from pipeline.policies import policy_factories
 
     env_cfg, factories = policy_factories(tuple(str(p) for p in policies.values()))
     named = dict(zip(policies, factories.values()))
-    run_cfg = evaluation.EvalRun(levels=levels, seeds=1, out_dir=str(out / "eval"))
-    _, paths = evaluation.evaluate(run_cfg, env_cfg, named)
-    print(f"\nfresh student: best iterate {summary['best_iterate']} after {int(summary['env_steps']):,} env steps")
-    print("\n".join(f"wrote {k}: {v}" for k, v in paths.items() if v))
-    print("\n" + GPU_COMMANDS)
+    run_cfg = EvalRun(levels=levels, seeds=1, out_dir=str(out / "eval"))
+    _, paths, totals = evaluate(run_cfg, env_cfg, named, table=False)
+    print(f"per terrain and level: {paths['csv']}, {paths['png']}\n\n{GPU_COMMANDS}\n")
+    print(f"CPU evaluation in C MuJoCo, {totals[0]['episodes']} episodes per policy:")
+    report.print_summary(totals)

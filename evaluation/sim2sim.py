@@ -1,7 +1,7 @@
 """The sim-to-sim gap: the CPU evaluation's episodes rolled out again in MJX (on CPU), the simulator of training.
 
 Each episode gets the same height map, randomized parameters, start pose and command (with the same heading
-hold) as in C MuJoCo (`envs.evaluation`), through `Go1Env.reset_explicit`; observation noise and pushes follow
+hold) as in C MuJoCo (evaluation/runner.py), through `Go1Env.reset_explicit`; observation noise and pushes follow
 the same distributions but come from JAX's RNG, so single episodes differ and only statistics compare. The
 metrics are the same `Tally`. One difference of bookkeeping: when an episode ends, the MJX env has already
 auto-reset, so its last step counts with the fresh state's zero velocity (one step of `ctrl_dt` per episode).
@@ -21,15 +21,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from envs import commands as commands_lib
-from envs import evaluation
 from envs.config import EnvConfig
 from envs.go1_env import Go1Env
+from evaluation import episodes as episodes_lib
+from evaluation.policy import Policy
+from evaluation.tally import EpisodeResult, Tally
 
 
 def mjx_config(cfg: EnvConfig, nominal: bool) -> EnvConfig:
     """The evaluation's env: nominal if asked, commands never resampled within an episode, and maps carried in
     the state (terrain.bank_size = 0: the episodes bring their own maps, which no bank holds)."""
-    cfg = evaluation.nominal_config(cfg) if nominal else cfg
+    cfg = episodes_lib.nominal_config(cfg) if nominal else cfg
     return dataclasses.replace(
         cfg,
         commands=dataclasses.replace(cfg.commands, resample_s=2 * cfg.episode_s),
@@ -40,20 +42,20 @@ def mjx_config(cfg: EnvConfig, nominal: bool) -> EnvConfig:
 class MjxSuite:
     """The episodes as one MJX batch: built and compiled once, then rolled out for each policy."""
 
-    def __init__(self, cfg: EnvConfig, episodes: Sequence[evaluation.Episode], nominal: bool = False) -> None:
+    def __init__(self, cfg: EnvConfig, episodes: Sequence[episodes_lib.Episode], nominal: bool = False) -> None:
         self.cfg = mjx_config(cfg, nominal)
         self.episodes = list(episodes)
         self.env = Go1Env(self.cfg)
-        heights = np.stack([evaluation._episode_map(self.cfg, ep) for ep in episodes])
-        drs = [evaluation._episode_dr(self.cfg, ep, nominal) for ep in episodes]
-        hold = np.array([evaluation.HEADING_HOLD[ep.command] for ep in episodes])
+        heights = np.stack([episodes_lib.episode_map(self.cfg, ep) for ep in episodes])
+        drs = [episodes_lib.episode_dr(self.cfg, ep, nominal) for ep in episodes]
+        hold = np.array([episodes_lib.HEADING_HOLD[ep.command] for ep in episodes])
         n = len(episodes)
         command = commands_lib.Command(
-            value=jnp.asarray([evaluation.COMMANDS[ep.command] for ep in episodes], jnp.float32),
+            value=jnp.asarray([episodes_lib.COMMANDS[ep.command] for ep in episodes], jnp.float32),
             heading=jnp.zeros(n),
             heading_mode=jnp.asarray(hold),
         )
-        qpos = evaluation.start_qpos(self.cfg, episodes, heights, self.env.home_qpos)
+        qpos = episodes_lib.start_qpos(self.cfg, episodes, heights, self.env.home_qpos)
         keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray([40_000 + ep.seed for ep in episodes]))
         self._start = (
             keys,
@@ -68,10 +70,10 @@ class MjxSuite:
         self._step = jax.jit(jax.vmap(self.env.step))
         self.mass = float(self.env.mj_model.body_subtreemass[1])
 
-    def run(self, policy: evaluation.Policy) -> list[evaluation.EpisodeResult]:
+    def run(self, policy: Policy) -> list[EpisodeResult]:
         """Roll every episode out under `policy` (a batch of observations -> actions, as for the twin)."""
         state = self._reset(*self._start)
-        tally = evaluation.Tally(self.cfg, self.episodes, self.mass)
+        tally = Tally(self.cfg, self.episodes, self.mass)
         first = np.ones(len(self.episodes), bool)
         for _ in range(self.cfg.episode_steps):
             obs = {k: np.asarray(v) for k, v in state.obs.items()}

@@ -1,0 +1,111 @@
+"""`train.py eval`: every named policy over the same episodes of the suite, the reports, the sim-to-sim gap."""
+
+from __future__ import annotations
+
+import pathlib
+from dataclasses import dataclass
+from typing import Any
+
+from envs.config import EnvConfig
+from envs.terrain import TERRAIN_NAMES, TerrainName
+from evaluation import report, terrain_file
+from evaluation.episodes import COMMANDS, Episode, suite
+from evaluation.policy import PolicyFactory
+from evaluation.runner import run_episodes
+from evaluation.stats import aggregate, overall
+
+
+@dataclass(frozen=True)
+class EvalRun:
+    """`train.py eval`: roll policies out in C MuJoCo over the terrain suite (or a user's height map)."""
+
+    policy: tuple[str, ...] = ()
+    """Checkpoint directories (teacher, student or BC; the kind is read from the checkpoint), or `zero` for
+    the standing baseline. Several are compared on the same episodes."""
+    full: bool = False
+    """The full suite: 5 seeds x forward, lateral and turning commands (default: 2 seeds, forward)."""
+    levels: tuple[int, ...] = (0, 3, 5, 7, 9)
+    """Difficulty levels of the suite."""
+    seeds: int = 0
+    """Seeds per (terrain, level, command); 0 = the suite's default."""
+    terrains: tuple[TerrainName, ...] = TERRAIN_NAMES
+    """Terrain types of the suite."""
+    nominal: bool = False
+    """No noise, no randomization, no pushes (default: as in training)."""
+    terrain_file: str = ""
+    """Evaluate on this height map instead (.npy of heights in metres, or a grey .png)."""
+    terrain_height: float = 1.0
+    """Height of a .png's full-scale grey level [m]."""
+    terrain_cell: float = 0.1
+    """Metres per cell of --terrain-file."""
+    start: tuple[float, float] | None = None
+    """Start position (x, y) [m] on --terrain-file (default: the map's centre)."""
+    video: str = ""
+    """Render the first episode of the first policy to this .mp4 (needs an OpenGL backend)."""
+    out_dir: str = "runs/eval"
+    """Where suite.json, suite.csv and success.png go."""
+    workers: int = 0
+    """Processes (0 = one per core)."""
+    also_mjx: bool = False
+    """Also roll the same episodes out in MJX on CPU (the training simulator) and report the sim-to-sim gap."""
+
+
+def episodes_for(run: EvalRun, cfg: EnvConfig) -> tuple[EnvConfig, list[Episode]]:
+    """The episodes of a run and the env config they need (a user map changes the terrain grid)."""
+    seeds = run.seeds or None
+    if not run.terrain_file:
+        unknown = sorted(set(run.terrains) - set(TERRAIN_NAMES))  # (the CLI checks them; Python callers here)
+        if unknown:
+            raise ValueError(f"--terrains: unknown {unknown}; choose from {list(TERRAIN_NAMES)}")
+        bad = [lv for lv in run.levels if not 0 <= lv < cfg.terrain.num_levels]
+        if bad:
+            raise ValueError(f"--levels: {bad} outside 0..{cfg.terrain.num_levels - 1}")
+        return cfg, suite(run.full, run.levels, seeds, None, run.terrains)
+    heights = terrain_file.pad_square(terrain_file.load(run.terrain_file, run.terrain_cell, run.terrain_height))
+    user_cfg = terrain_file.config_for(cfg, heights, run.terrain_cell)
+    start = run.start or (0.0, 0.0)
+    half = user_cfg.terrain.half_extent - user_cfg.edge_margin
+    if max(abs(start[0]), abs(start[1])) >= half:
+        raise ValueError(f"--start {start} is outside the walkable map (|x|, |y| < {half:.2f} m)")
+    name = f"file:{pathlib.Path(run.terrain_file).name}"
+    commands = tuple(COMMANDS) if run.full else ("forward",)
+    eps = [
+        Episode(terrain=-1, level=0, seed=s, command=c, start=start, heights=heights, terrain_name=name)
+        for c in commands
+        for s in range(seeds or (5 if run.full else 2))
+    ]
+    return user_cfg, eps
+
+
+def evaluate(
+    run: EvalRun, cfg: EnvConfig, factories: dict[str, PolicyFactory], table: bool = True
+) -> tuple[list[dict[str, Any]], dict[str, str], list[dict[str, Any]]]:
+    """Evaluate every named policy on the same episodes and write the reports; print the table of rows unless
+    `table` is False. Returns the rows (policy x terrain x level), the report paths and one total per policy
+    (for report.print_summary)."""
+    cfg, episodes = episodes_for(run, cfg)
+    results = {
+        name: run_episodes(cfg, factory, episodes, nominal=run.nominal, workers=run.workers or None)
+        for name, factory in factories.items()
+    }
+    rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
+    if table:
+        report.print_table(rows)
+    gap: list[dict[str, Any]] = []
+    if run.also_mjx:
+        from evaluation import sim2sim  # (imports the MJX env: only when asked)
+
+        mjx_suite = sim2sim.MjxSuite(cfg, episodes, run.nominal)
+        mjx_results = {name: mjx_suite.run(factory()) for name, factory in factories.items()}
+        mjx_rows = [row for name, rs in mjx_results.items() for row in aggregate(name, rs)]
+        gap = sim2sim.gap_rows(rows, mjx_rows)
+        sim2sim.print_gap(gap)
+        results.update({f"{name} [mjx]": rs for name, rs in mjx_results.items()})
+        rows = rows + [{**row, "policy": f"{row['policy']} [mjx]"} for row in mjx_rows]
+    paths = report.write_report(rows, results, run.out_dir, gap)
+    if run.video:
+        factory = next(iter(factories.values()))
+        from evaluation import video
+
+        paths["video"] = video.render_video(cfg, factory, episodes[0], run.video, nominal=run.nominal) or ""
+    return rows, paths, [overall(name, rs) for name, rs in results.items()]

@@ -1,0 +1,46 @@
+"""One episode rendered to an .mp4 with MuJoCo's offscreen renderer (EGL or OSMesa)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs import terrain as terrain_lib
+from envs.config import EnvConfig
+from evaluation.episodes import COMMANDS, HEADING_HOLD, Episode, episode_dr, episode_map
+from evaluation.policy import PolicyFactory
+
+
+def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str, nominal: bool) -> str | None:
+    """Render one episode with mujoco.Renderer (EGL/OSMesa); None, with a one-line message, if no GL exists."""
+    import mujoco
+
+    from envs.twin import MujocoTwin
+
+    twin = MujocoTwin(cfg, 1)
+    heights = episode_map(cfg, ep)[None]
+    qpos = twin.home_qpos[None].copy()
+    qpos[0, 0:2] = ep.start
+    qpos[0, 2] += terrain_lib.height_at(
+        np, heights[0], ep.start[0], ep.start[1], cfg.terrain.half_extent, cfg.terrain.cell
+    )
+    hold = np.array([0.0 if HEADING_HOLD[ep.command] else np.nan])
+    obs = twin.reset(heights, [episode_dr(cfg, ep, nominal)], qpos, np.array([COMMANDS[ep.command]]), heading=hold)
+    try:  # created after reset: the renderer uploads the height field it finds in the model
+        renderer = mujoco.Renderer(twin.models[0], height=360, width=640)
+    except Exception as e:  # no OpenGL context: GLFW, EGL and OSMesa fail in different ways
+        print(f"no video: MuJoCo could not create an OpenGL context ({type(e).__name__}); try MUJOCO_GL=egl or osmesa")
+        return None
+    import mediapy
+
+    policy = factory()
+    frames, first = [], np.ones(1, bool)
+    for t in range(cfg.episode_steps):
+        obs, info = twin.step(np.asarray(policy(obs, first)))
+        first[:] = False
+        if t % 2 == 0:
+            renderer.update_scene(twin.datas[0], camera="track")
+            frames.append(renderer.render())
+        if info.fell[0] or info.edge[0]:
+            break
+    mediapy.write_video(path, frames, fps=int(round(1 / (2 * cfg.ctrl_dt))))
+    return path

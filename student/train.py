@@ -1,0 +1,272 @@
+"""The DAgger loop: the one impure function around the pure pieces of student/dagger.py.
+
+`run(cfg)` compiles every program before the first iteration, then per iteration collects, scores, aggregates,
+fits and evaluates (the steps of student/dagger.py's docstring), writes the iterate and the resume state, and
+at the end hands the rows to student/report.py. It is NOT jittable.
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+import envs
+from common import checkpoint as io
+from common import trees
+from common.errors import CheckpointError
+from common.metrics import write_csv
+from student import buffer as buffer_lib
+from student import checkpoint, networks, report, resume
+from student.config import StudentRun, beta, rollout_env_config, smoke, validate
+from student.dagger import FALLS, LOSS_FRAMES, SCORE, DaggerFns, check_teacher_matches_env, make_dagger, segment_buffer
+from teacher import Teacher, load_teacher
+from teacher.config import TeacherRun
+
+
+@dataclass(frozen=True)
+class Programs:
+    """The loop's jitted functions, and the empty buffers they start from."""
+
+    init: Callable
+    collect: Callable
+    fit: Callable
+    add: Callable
+    loss_on: Callable  # (params, buffer, key, frames: static) -> imitation loss on a sample of the buffer
+    task: Callable  # (list of params, key) -> task metrics of each, one vmapped rollout
+    split: Callable
+    regret_set: Callable
+    finite: Callable
+    new_buffers: Callable[[], tuple[buffer_lib.Buffer, buffer_lib.Buffer]]  # (D, held-out), empty
+    on_frames: int  # frames behind the on-policy loss
+
+
+def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size: int) -> Programs:
+    d, h, proprio = cfg.dagger, cfg.network.history_len, env.obs_sizes["proprio"]
+    capacity = max(1, d.buffer_frames // d.rollout_length)
+
+    def new_buffers() -> tuple[buffer_lib.Buffer, buffer_lib.Buffer]:
+        """The empty aggregation buffer D and the held-out one (a quarter of D's capacity)."""
+        new = lambda c: buffer_lib.empty(c, h, d.rollout_length, proprio, env.action_size, latent_size)  # noqa: E731
+        return new(capacity), new(max(1, capacity // 4))
+
+    # Every iterate is scored, score_batch of them in one rollout: their envs step side by side (a GPU runs
+    # 8 x 512 envs in far less than 8 times the time of 512; the rollout is 64% of an iteration unbatched).
+    def task_rollout(params: list[networks.StudentParams], k: jax.Array) -> dict[str, jax.Array]:
+        return jax.vmap(fns.task_rollout, in_axes=(0, None))(trees.stack(params), k)
+
+    return Programs(
+        init=jax.jit(fns.init),
+        collect=jax.jit(fns.collect),
+        fit=jax.jit(fns.fit),
+        add=jax.jit(lambda b, s, k: buffer_lib.add(b, s, k, d.reservoir)),
+        loss_on=jax.jit(fns.dataset_loss, static_argnums=3),
+        task=jax.jit(task_rollout),
+        split=jax.jit(fns.split),
+        regret_set=jax.jit(lambda hold: segment_buffer(jax.tree.map(lambda x: x[: d.regret_segments], hold))),
+        finite=jax.jit(trees.all_finite),
+        new_buffers=new_buffers,
+        on_frames=min(LOSS_FRAMES, fns.n_train * d.rollout_length),
+    )
+
+
+def compile_programs(fns: DaggerFns, progs: Programs, k_init: jax.Array, score_batch: int) -> float:
+    """Compile every jitted function of the loop before it starts, all at once, one thread each; returns the
+    seconds it took. The two rollouts (collect and the task rollout) each compile their own env step, which
+    dominates start-up; XLA's compiler runs without the GIL, so threads overlap those parts (the 2-core CPU smoke
+    run starts 11.5 s sooner; on an H100 start-up stays ~60 s: see benchmarks/RESULTS.md). Lowering with the
+    arguments' shapes (jax.eval_shape, nothing runs) fills each function's jit cache: the loop's first calls
+    then run at once. (The small ones are jitted too: run eagerly, each of their ops would compile on its own.)"""
+    t = time.perf_counter()
+    key, beta_i = jax.eval_shape(lambda: k_init), jax.ShapeDtypeStruct((), jnp.float32)
+    fs, rs = jax.eval_shape(fns.init, k_init)
+    segments = jax.eval_shape(fns.collect, fs.params, rs, key, beta_i)[1]
+    train, hold = jax.eval_shape(fns.split, segments)
+    data, holdout = jax.eval_shape(progs.new_buffers)
+    jobs = [
+        (progs.init, (k_init,)),
+        (progs.collect, (fs.params, rs, key, beta_i)),
+        (progs.fit, (fs, data, key)),
+        (progs.task, ([fs.params] * score_batch, key)),
+        (progs.add, (data, train, key)),
+        (progs.add, (holdout, hold, key)),
+        (progs.loss_on, (fs.params, jax.eval_shape(segment_buffer, train), key, progs.on_frames)),
+        (progs.loss_on, (fs.params, holdout, key, LOSS_FRAMES)),
+        (progs.split, (segments,)),
+        (progs.regret_set, (hold,)),
+        (progs.finite, (fs.params,)),
+    ]
+    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
+        for done in [pool.submit(lambda f=f, a=a: f.lower(*a).compile()) for f, a in jobs]:
+            done.result()
+    return time.perf_counter() - t
+
+
+def score_pending(
+    progs: Programs,
+    pending: list[tuple[int, networks.StudentParams]],
+    eval_key: jax.Array,
+    score_batch: int,
+) -> list[tuple[int, dict[str, float]]]:
+    """The held-out task rollout of every pending (row index, params), score_batch at a time (the last batch
+    padded with copies of its last iterate): (row index, its task metrics) for each."""
+    scored = []
+    for start in range(0, len(pending), score_batch):
+        batch = pending[start : start + score_batch]
+        params = [p for _, p in batch]
+        params += params[-1:] * (score_batch - len(params))
+        metrics = jax.device_get(progs.task(params, eval_key))
+        scored += [(r, floats({k: v[b] for k, v in metrics.items()})) for b, (r, _) in enumerate(batch)]
+    return scored
+
+
+def record_scores(
+    rows: list[dict[str, Any]],
+    scored: list[tuple[int, dict[str, float]]],
+    run_dir: pathlib.Path,
+    cfg: StudentRun,
+    teacher_run: TeacherRun,
+) -> None:
+    """Put each iterate's task metrics in its row, and in its saved metrics.json once it is on disk."""
+    for r, metrics in scored:
+        rows[r].update(metrics)
+        j = int(rows[r]["iterate"])
+        if checkpoint.iterate_dir(run_dir, j).is_dir():  # (else it is this iteration's, saved after)
+            checkpoint.save_iterate(run_dir, j, cfg, teacher_run, None, rows[r])
+
+
+def resolve(run: StudentRun) -> tuple[StudentRun, Teacher]:
+    """Apply --smoke, load the teacher (clear errors), validate against its env."""
+    run = smoke(run) if run.smoke else run
+    try:
+        teacher = load_teacher(run.teacher)
+    except CheckpointError as e:
+        raise SystemExit(f"student: --teacher: {e}") from None
+    return validate(run, teacher.run.env.episode_steps), teacher
+
+
+def run(cfg: StudentRun) -> dict[str, Any]:
+    """Distil a student; returns the run summary. NOT a pure function."""
+    t0 = time.perf_counter()  # wall-clock of the whole distillation: compiling, rollouts, fits, evaluations
+    cfg, teacher = resolve(cfg)
+    d = cfg.dagger
+    check_teacher_matches_env(teacher, teacher.run.env, cfg.teacher)
+    if not cfg.resume:
+        io.require_new_run(pathlib.Path(cfg.run_dir), ("resume.json", "iterate_*"))
+    run_dir = io.make_run_dir(cfg.run_dir)
+    env = envs.Go1Env(rollout_env_config(teacher.run.env, d))
+    fns = make_dagger(env, teacher, cfg)
+    progs = make_programs(fns, cfg, env, teacher.run.network.latent_size)
+
+    key = jax.random.PRNGKey(cfg.seed)
+    key, k_init = jax.random.split(key)
+    compile_s = compile_programs(fns, progs, k_init, d.score_batch)
+    fs, rs = progs.init(k_init)
+    data, holdout = progs.new_buffers()
+    eval_key = jax.random.PRNGKey(cfg.seed + 7919)  # the same held-out task rollout for every iterate
+    rows: list[dict[str, Any]] = []
+    regret_sets: list[buffer_lib.Buffer] = []
+    pending: list[tuple[int, networks.StudentParams]] = []  # (row index, params) of iterates not yet scored
+    start = 1
+    if cfg.resume:
+        fresh = resume.Resumed(0, fs, rs, data, holdout, key, rows, regret_sets)
+        state = resume.load(cfg, run_dir, env, fresh)
+        start, fs, rs, data, holdout = state.iteration + 1, state.fit, state.rollout, state.data, state.holdout
+        key, rows, regret_sets = state.key, state.rows, state.regret_sets
+        for stale in io.set_aside_after(run_dir, "iterate_", start):
+            print(f"moved {stale.name} to {stale.parent}: it is newer than the resume point (iterate {start})")
+        unscored = [r for r in range(len(rows)) if SCORE not in rows[r]]
+        iterates = [rows[r]["iterate"] for r in unscored]
+        pending = list(zip(unscored, checkpoint.load_iterates(run_dir, cfg, teacher.run, iterates)))
+
+    if start == 1:
+        rows.append({"iteration": 0, "iterate": 1, "time/compile_s": compile_s})
+        checkpoint.save_iterate(run_dir, 1, cfg, teacher.run, fs.params, rows[-1])
+        pending.append((0, fs.params))
+    clock_offset = rows[-1].get("wall_clock_s", 0.0)  # a resumed run's clock goes on from where it stopped
+
+    from tqdm import tqdm
+
+    bar = tqdm(range(start, d.iterations + 1), desc=f"{d.mode} iteration", unit="it")
+    for i in bar:
+        key, k_roll, k_add, k_hold, k_fit, k_loss = jax.random.split(key, 6)
+        b = beta(d, i)
+        # COLLECT with pi_i (beta_i mixture), every state labelled by the teacher
+        t_collect = time.perf_counter()
+        rs, segments, roll = jax.block_until_ready(progs.collect(fs.params, rs, k_roll, jnp.float32(b)))
+        t_fit = time.perf_counter()
+        train_segs, hold_segs = progs.split(segments)
+        # SCORE pi_i on D_i before fitting: l_i(pi_i)
+        on_policy = progs.loss_on(fs.params, segment_buffer(train_segs), k_loss, progs.on_frames)
+        # AGGREGATE
+        data = progs.add(data, train_segs, k_add)
+        holdout = progs.add(holdout, hold_segs, k_hold)
+        regret_sets.append(progs.regret_set(hold_segs))
+        # FIT pi_{i+1} on all of D
+        fs, fit_metrics = jax.block_until_ready(progs.fit(fs, data, k_fit))
+        # EVALUATE pi_{i+1}: the held-out loss now, the task rollout every score_batch iterates
+        t_eval = time.perf_counter()
+        held = progs.loss_on(fs.params, holdout, k_loss, LOSS_FRAMES)
+        pending.append((len(rows), fs.params))
+        rows.append({"iterate": i + 1})  # this iterate's row, for scoring to fill in
+        if len(pending) >= d.score_batch or i == d.iterations:
+            record_scores(rows, score_pending(progs, pending, eval_key, d.score_batch), run_dir, cfg, teacher.run)
+            pending = []
+        t_end = time.perf_counter()
+        row = {
+            "iteration": i,
+            "iterate": i + 1,
+            "beta": b,
+            "env_steps": i * cfg.num_envs * d.rollout_length,
+            "wall_clock_s": clock_offset + t_end - t0,
+            "time/collect_s": t_fit - t_collect,
+            "time/fit_s": t_eval - t_fit,
+            "time/eval_s": t_end - t_eval,
+            "loss/on_policy": on_policy,
+            "loss/heldout": held,
+            "buffer/segments": data.size,
+            "buffer/seen": data.seen,
+            **fit_metrics,
+            **roll,
+        }
+        row = {**floats(jax.device_get(row)), **rows[-1]}
+        finite = all(math.isfinite(v) for k, v in row.items() if k.startswith("loss")) and bool(progs.finite(fs.params))
+        if not finite:
+            raise SystemExit(
+                f"NaN or inf in the loss or parameters at iteration {i}; stopped without saving iterate {i + 1}. "
+                f"The last good iterate is {checkpoint.iterate_dir(run_dir, i)} (rerun with --resume to continue "
+                "from it)"
+            )
+        rows[-1] = row
+        try:
+            checkpoint.save_iterate(run_dir, i + 1, cfg, teacher.run, fs.params, row)
+            resume.save(run_dir, i, cfg, resume.Resumed(i, fs, rs, data, holdout, key, rows, regret_sets), env)
+        except OSError as e:
+            raise SystemExit(
+                f"could not write iterate {i + 1} in {run_dir} ({e.strerror or e}); iterate {i} and its resume "
+                f"state are intact. Free space or fix permissions, then rerun with --resume"
+            ) from None
+        write_csv(run_dir / "metrics.csv", rows)
+        last_scored = next((r for r in reversed(rows) if SCORE in r), {})
+        bar.set_postfix(
+            loss=f"{row['loss/train']:.4f}",
+            held=f"{row['loss/heldout']:.4f}",
+            ret=f"{last_scored.get(SCORE, float('nan')):.4f}",
+            falls=f"{last_scored.get(FALLS, float('nan')):.3f}",
+        )
+    bar.close()
+    if pending:  # a resumed run with no iteration left to run
+        record_scores(rows, score_pending(progs, pending, eval_key, d.score_batch), run_dir, cfg, teacher.run)
+        write_csv(run_dir / "metrics.csv", rows)
+    return report.finish(run_dir, cfg, teacher.run, rows, regret_sets, progs.loss_on)
+
+
+def floats(tree: dict[str, Any]) -> dict[str, float]:
+    return {k: float(v) for k, v in tree.items()}

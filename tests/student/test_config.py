@@ -1,0 +1,47 @@
+"""Student configs: beta schedules, the rollouts' terrain levels, invalid values."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from common.errors import ConfigError
+from envs import observations
+from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, rollout_env_config, validate
+from tests.conftest import smoke_config
+
+
+def test_bc_mode_never_lets_the_student_drive() -> None:
+    d = DaggerConfig(mode="bc", iterations=5)
+    assert [beta(d, i) for i in range(1, 6)] == [1.0] * 5
+    d = DaggerConfig(beta_schedule="linear", iterations=5)
+    assert [beta(d, i) for i in range(1, 6)] == [1.0, 0.75, 0.5, 0.25, 0.0]
+
+
+def test_uniform_levels_cover_every_level_without_curriculum() -> None:
+    cfg = smoke_config()
+    uniform = rollout_env_config(cfg, DaggerConfig())
+    assert uniform.terrain.max_init_level == cfg.terrain.num_levels - 1
+    assert not uniform.curriculum.enabled
+    assert observations.layout(uniform) == observations.layout(cfg)  # the teacher's inputs are unchanged
+    assert rollout_env_config(cfg, DaggerConfig(levels="curriculum")) == cfg
+
+
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"beta_p": 1.5}, "dagger.beta_p"),
+        ({"mode": "x"}, "dagger.mode"),
+        ({"levels": "hard"}, "dagger.levels"),
+    ],
+)
+def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
+    bad = dataclasses.replace(StudentRun(), dagger=dataclasses.replace(DaggerConfig(), **change))
+    with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
+        validate(bad)
+    with pytest.raises(ConfigError, match="num_envs"):
+        validate(dataclasses.replace(StudentRun(), num_envs=0))
+    long = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(history_len=2000))
+    with pytest.raises(ConfigError, match="history_len"):
+        validate(long, episode_steps=1000)
