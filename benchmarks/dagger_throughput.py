@@ -2,7 +2,7 @@
 
 Raw: `lax.scan` of vectorised env steps with random actions (benchmarks/_timing.py). DAgger: the jitted
 `collect` of student/dagger.py (student TCN on the history, teacher on the privileged obs, the beta-mixture,
-history updates, segment assembly) with beta = 0.5. Goal (issue 4): DAgger >= 80% of raw.
+history updates, segment assembly) with beta = 0.5. Target: DAgger >= 80% of raw.
 
 Usage: python benchmarks/dagger_throughput.py --teacher checkpoints/teacher [--num-envs 4096]
 """

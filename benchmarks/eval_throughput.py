@@ -2,7 +2,7 @@
 
 Runs the evaluation suite's episodes (C MuJoCo twin, batched observations, one batched policy call per step)
 with (a) the standing policy and (b) a teacher-sized network with random weights (the default
-NetworkConfig), in one process, then (b) again over all cores. Goal (issue 5): >= 50x real time per core.
+NetworkConfig), in one process, then (b) again over all cores. Target: >= 50x real time per core.
 
 Usage: python benchmarks/eval_throughput.py [--episodes 14] [--workers 2]
 """

@@ -26,8 +26,8 @@ export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_FLAGS=--xla_gpu_triton_gemm_any=t
 if [ -n "${CACHE:-}" ]; then
   # CACHE=1: later runs of this call (or of a later call on the same warm machine) reuse the programs the
   # first one compiled (JAX's persistent cache; on the 2-core CPU a second `train.py student --smoke` compiled
-  # in 22 s instead of 73 s; the GPU saving is not measured), so their wall-clock is not the cold-start figure
-  # issue 4 asks for: report timings from a run without it.
+  # in 22 s instead of 73 s; the GPU saving is not measured), so their wall-clock is not a cold start:
+  # report timings from a run without it.
   export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 fi
 log=$OUT/log_${NAME:-$mode}.txt

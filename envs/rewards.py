@@ -41,7 +41,7 @@ class RewardConfig:
     shipped teacher walked sideways down stairs at 0.31 of the commanded 0.4 m/s, a shortfall that cost it only
     3% of the tracking reward (5% at 0.15), and fell short of 80% of the distance in half those episodes; trained
     with 0.15 and the proportions of TerrainConfig (changed together), a teacher missed it in 1 of 20
-    (benchmarks/RESULTS.md, twelfth session)."""
+    (benchmarks/RESULTS.md)."""
     air_time_target: float = 0.5
     """feet_air_time rewards swings longer than this [s] (legged_gym)."""
     soft_joint_limit: float = 0.9

@@ -76,8 +76,7 @@ class TerrainConfig:
     proportions: tuple[float, ...] = (0.05, 0.1, 0.1, 0.1, 0.2, 0.25, 0.2)
     """Share of envs per type, in TerrainType order (flat, rough, slope, rough_slope, stairs_up, stairs_down,
     obstacles). Normalized; a zero removes the type. Weighted to the two types the first shipped teacher missed
-    90% on (stairs down, obstacles: it trained with 0.05, 0.15, 0.1, 0.1, 0.25, 0.2, 0.15); benchmarks/RESULTS.md,
-    twelfth session."""
+    90% on (stairs down, obstacles: it trained with 0.05, 0.15, 0.1, 0.1, 0.25, 0.2, 0.15; benchmarks/RESULTS.md)."""
     max_init_level: int = 4
     """Envs start at a random level in 0 .. max_init_level (legged_gym starts below 5)."""
     height_limit: float = 0.0

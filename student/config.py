@@ -66,7 +66,7 @@ class DaggerConfig:
     num_epochs: float = 16.0
     """SGD steps per iteration = num_epochs * (frames of one iteration) / minibatch_size, sampled from all of D.
     The student underfits (training loss = held-out loss): 16 instead of 4 took the 6.1M-step student from 84.6%
-    to 95.1% of the teacher's full-suite success (seed 0; seed 1: 89.1%; benchmarks/RESULTS.md, seventh session)."""
+    to 95.1% of the teacher's full-suite success (seed 0; seed 1: 89.1%; benchmarks/RESULTS.md)."""
     minibatch_size: int = 8192
     """Frames per SGD step."""
     learning_rate: float = 5e-4

@@ -21,7 +21,7 @@ def test_demo_without_a_teacher_tours_the_env(
     tmp_path: pathlib.Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
     """The demo's fallback, in-process and in the test env, whose compiled programs come from JAX's cache (through
-    the CLI in the rough env this test took 93 s on the 2-core CPU, 21 s now); `train.py demo` itself is run end to
+    the CLI in the rough env it would compile its own, ~4x longer on 2 cores); `train.py demo` itself is run end to
     end by the next test."""
     import envs.tour
     from pipeline import demo

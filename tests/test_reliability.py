@@ -1,4 +1,4 @@
-"""Reliability (issue 6): bad input gets a clear error, an interrupted run loses nothing, failures are caught.
+"""Reliability (docs/reliability.md): bad input gets a clear error, an interrupted run loses nothing, failures are caught.
 
 Each case runs the real CLI (`train.main` in this process where it ends before compiling, else `python train.py`) or
 API and checks the message and the files on disk.

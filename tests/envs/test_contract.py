@@ -1,4 +1,4 @@
-"""The env contract: observation layout (and the README's table of it), determinism, NaN-free random rollouts
+"""The env contract: observation layout (and docs/observations.md's table of it, and docs/rewards.md's terms), determinism, NaN-free random rollouts
 on every terrain type, randomization visible to the teacher, terminal observations kept, reward terms logged."""
 
 from __future__ import annotations
@@ -16,26 +16,33 @@ from common.errors import ConfigError
 from envs import observations, randomize, rewards
 from tests.conftest import NUM_ENVS, all_types
 
-README = pathlib.Path(__file__).parents[2] / "README.md"
+DOCS = pathlib.Path(__file__).parents[2] / "docs"
 
 
-def readme_table() -> dict[str, list[tuple[str, int]]]:
-    """Rows `| key | slice | size | ...` of the README's observation table."""
+def docs_table() -> dict[str, list[tuple[str, int]]]:
+    """Rows `| key | slice | size | ...` of docs/observations.md's table."""
     rows: dict[str, list[tuple[str, int]]] = {"proprio": [], "privileged": []}
-    for line in README.read_text().splitlines():
+    for line in (DOCS / "observations.md").read_text().splitlines():
         m = re.match(r"^\|\s*`?(proprio|privileged)`?\s*\|\s*`([a-z_]+)`\s*\|\s*(\d+)\s*\|", line)
         if m:
             rows[m.group(1)].append((m.group(2), int(m.group(3))))
     return rows
 
 
-def test_readme_table_matches_layout() -> None:
+def test_documented_observation_table_matches_layout() -> None:
     layout = observations.layout(envs.rough())
-    table = readme_table()
+    table = docs_table()
     assert table["proprio"] == list(layout["proprio"])
-    # The README lists the privileged slices that follow the (repeated) proprio ones.
+    # The table lists the privileged slices that follow the (repeated) proprio ones.
     n = len(layout["proprio"])
     assert table["privileged"] == list(layout["privileged"][n:])
+
+
+def test_documented_reward_table_matches_the_terms_and_scales() -> None:
+    rows = re.findall(r"^\|\s*`([a-z_]+)`\s*\|\s*([-0-9.e]+)\s*\|", (DOCS / "rewards.md").read_text(), re.M)
+    scales = rewards.RewardConfig().scales
+    assert [name for name, _ in rows] == list(rewards.REWARD_TERMS)
+    assert {name: float(s) for name, s in rows} == {name: scales.get(name, 0.0) for name in rewards.REWARD_TERMS}
 
 
 def test_obs_shapes_match_layout(env: envs.Go1Env, rollout: dict) -> None:
