@@ -7,7 +7,7 @@ import subprocess
 
 import pytest
 
-from tests.conftest import train_cli, train_main
+from tests.helpers import train_cli, train_main
 
 ROOT = pathlib.Path(__file__).parents[1]
 
@@ -25,7 +25,7 @@ def test_demo_without_a_teacher_tours_the_env(
     end by the next test."""
     import envs.tour
     from pipeline import demo
-    from tests.conftest import smoke_config
+    from tests.helpers import smoke_config
 
     real = envs.tour.tour
     monkeypatch.setattr(envs.tour, "tour", lambda: real(smoke_config()))
@@ -124,3 +124,23 @@ def test_eval_names_what_differs_between_the_policies_env_configs(
     assert env_cfg.physics.timestep == 0.005 and len(factories) == 2
     note = capsys.readouterr().out
     assert "physics.timestep" in note and str(other) in note
+
+
+def test_help_prints_no_import_noise() -> None:
+    """mujoco.mjx and brax print "Failed to import warp" at their first import without warp-lang; envs/__init__.py
+    silences it, so no command (here --help, which imports every subcommand's config) shows it."""
+    out = train_cli("student", "--help", timeout=120)
+    assert out.returncode == 0 and "--num-envs" in out.stdout
+    assert "Failed to import" not in out.stdout + out.stderr
+
+
+def test_a_run_directory_that_cannot_be_created_is_one_line(tmp_path: pathlib.Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    for command in ("teacher", "student"):
+        args = (command, "--smoke", "--run-dir", str(blocker / "run"))
+        if command == "student":
+            args += ("--teacher", str(ROOT / "checkpoints" / "teacher"))
+        out = train_main(*args)
+        assert out.returncode != 0 and "Traceback" not in out.stderr, out.stderr[-1500:]
+        assert out.stderr.strip().count("\n") == 0 and f"--run-dir {blocker / 'run'}" in out.stderr

@@ -1,4 +1,5 @@
-"""Reliability (docs/reliability.md): bad input gets a clear error, an interrupted run loses nothing, failures are caught.
+"""Reliability (docs/reliability.md): bad input gets a clear error, an interrupted run loses nothing, failures
+are caught.
 
 Each case runs the real CLI (`train.main` in this process where it ends before compiling, else `python train.py`) or
 API and checks the message and the files on disk.
@@ -28,7 +29,7 @@ from common.errors import CheckpointError, ConfigError
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 from teacher.config import TeacherRun
-from tests.conftest import lowerings, train_cli, train_main
+from tests.helpers import lowerings, train_cli, train_main
 
 ROOT = pathlib.Path(__file__).parents[1]
 ENV = {**os.environ, "JAX_PLATFORMS": "cpu"}
@@ -327,7 +328,7 @@ def test_student_resume_gives_the_uninterrupted_parameters(
     import shutil
 
     from student import train as student_train
-    from tests.conftest import distill_run
+    from tests.helpers import distill_run
 
     straight, resumed = distilled["dir"], tmp_path / "resumed"  # the first is only read
 

@@ -1,5 +1,6 @@
-"""The env contract: observation layout (and docs/observations.md's table of it, and docs/rewards.md's terms), determinism, NaN-free random rollouts
-on every terrain type, randomization visible to the teacher, terminal observations kept, reward terms logged."""
+"""The env contract: observation layout (and docs/observations.md's table of it, docs/rewards.md's terms),
+determinism, NaN-free random rollouts on every terrain type, randomization visible to the teacher, terminal
+observations kept, reward terms logged."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import pytest
 import envs
 from common.errors import ConfigError
 from envs import observations, randomize, rewards
-from tests.conftest import NUM_ENVS, all_types
+from tests.helpers import NUM_ENVS, all_types
 
 DOCS = pathlib.Path(__file__).parents[2] / "docs"
 

@@ -14,7 +14,7 @@ from mujoco import mjx
 import envs
 from envs import randomize, settling, terrain
 from envs.twin import MujocoTwin
-from tests.conftest import NUM_ENVS, smoke_config
+from tests.helpers import NUM_ENVS, smoke_config
 
 pytestmark = pytest.mark.slow
 

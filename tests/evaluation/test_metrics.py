@@ -13,7 +13,7 @@ import pytest
 from evaluation import report, stats
 from evaluation.episodes import Episode
 from evaluation.tally import EpisodeResult, Tally
-from tests.conftest import smoke_config
+from tests.helpers import smoke_config
 
 
 def cfg():

@@ -13,7 +13,7 @@ from evaluation import episodes, stats
 from evaluation.policy import zero_policy
 from evaluation.run import EvalRun, episodes_for
 from evaluation.runner import run_episodes
-from tests.conftest import smoke_config
+from tests.helpers import smoke_config
 
 pytestmark = pytest.mark.slow
 

@@ -9,7 +9,7 @@ import pytest
 from common.errors import ConfigError
 from envs import observations
 from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, rollout_env_config, validate
-from tests.conftest import smoke_config
+from tests.helpers import smoke_config
 
 
 def test_bc_mode_never_lets_the_student_drive() -> None:

@@ -16,7 +16,7 @@ from student import buffer as buffer_lib
 from student import dagger, networks
 from student.config import StudentRun, rollout_env_config, smoke, validate
 from teacher import checkpoint as teacher_ckpt
-from tests.conftest import distill_run
+from tests.helpers import distill_run
 
 pytestmark = pytest.mark.slow
 

@@ -3,8 +3,6 @@ fast inside lax.scan on CPU (where nn.Conv is compiled to a naive loop)."""
 
 from __future__ import annotations
 
-import time
-
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -13,7 +11,6 @@ import pytest
 
 from student import networks
 from student.config import StudentNetworkConfig
-from tests.conftest import OPTIMISED
 
 
 class ReferenceTCN(nn.Module):
@@ -45,7 +42,9 @@ def test_tcn_equals_the_nn_conv_reference(history_len: int) -> None:
     np.testing.assert_allclose(ours.apply(params, x), ref.apply(params, x), rtol=1e-4, atol=1e-5)
 
 
-def test_tcn_gradient_steps_inside_scan_are_fast() -> None:
+def test_tcn_gradient_steps_inside_scan_have_no_convolution_op() -> None:
+    """The TCN is written as matmuls (student/networks.py CausalConv) because XLA:CPU compiles a convolution
+    inside a loop to a naive kernel, ~1000x slower; the program a fit runs must hold no convolution."""
     cfg = StudentNetworkConfig()
     enc = networks.TCNEncoder(cfg, 32)
     x = jax.random.normal(jax.random.PRNGKey(0), (512, cfg.history_len, 45))
@@ -55,8 +54,8 @@ def test_tcn_gradient_steps_inside_scan_are_fast() -> None:
     def body(p: dict, _: None) -> tuple[dict, None]:
         return jax.tree.map(lambda a, g: a - 1e-4 * g, p, grad(p)), None
 
-    steps = jax.jit(lambda p: jax.lax.scan(body, p, None, 8)[0], compiler_options=OPTIMISED)  # as training does
-    jax.block_until_ready(steps(params))
-    t = time.perf_counter()
-    jax.block_until_ready(steps(params))
-    assert time.perf_counter() - t < 5.0  # nn.Conv took ~1 s per step here at this batch
+    program = jax.jit(lambda p: jax.lax.scan(body, p, None, 8)[0]).lower(params).as_text()
+    assert "while" in program and "dot_general" in program  # the scan and the matmuls are there ...
+    assert "convolution" not in program  # ... and no convolution
+    reference = jax.jit(lambda p: ReferenceTCN(cfg, 32).apply(p, x)).lower(params).as_text()
+    assert "convolution" in reference  # (the check would see one: nn.Conv lowers to it)

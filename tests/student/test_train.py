@@ -13,7 +13,7 @@ import pytest
 
 from student import checkpoint as student_ckpt
 from student import report
-from tests.conftest import DISTILL_ITERATIONS
+from tests.helpers import DISTILL_ITERATIONS
 
 pytestmark = pytest.mark.slow
 

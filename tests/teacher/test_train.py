@@ -173,3 +173,16 @@ def test_cli_smoke_trains_checkpoints(teacher_run_dir: pathlib.Path) -> None:
     assert (teacher_run_dir / "metrics.csv").read_text().count("\n") == 3  # header + 2 updates
     teacher = checkpoint.load_teacher(latest)
     assert teacher.policy(jnp.zeros((1, 266))).shape == (1, 12)
+
+
+def test_checkpoints_are_written_in_format_2_and_format_1_configs_upgrade(tmp_path: pathlib.Path) -> None:
+    """Format 1 (the shipped checkpoints) kept the env count in ppo.num_envs and an unused eval_envs."""
+    run = validate(dataclasses.replace(toy_run(), num_envs=12))
+    _, params = checkpoint.template(run, shapes_only=False)
+    path = checkpoint.save(tmp_path / "ckpt", run, params, {})
+    config = json.loads((path / "config.json").read_text())
+    assert config["format_version"] == 2 and config["run"]["num_envs"] == 12 and "num_envs" not in config["run"]["ppo"]
+    old = {**config["run"], "ppo": {**config["run"]["ppo"], "num_envs": 12}, "eval_envs": 0}
+    del old["num_envs"]
+    (path / "config.json").write_text(json.dumps({**config, "format_version": 1, "run": old}))
+    assert checkpoint.read_config(path)[0] == run
