@@ -85,16 +85,26 @@ def main(argv: list[str] | None = None) -> None:
     os.environ.setdefault("XLA_PYTHON_CLIENT_PREALLOCATE", "false")
     from common import xla_cpu
 
-    xla_cpu.use_classic_cpu_emitters()  # shorter CPU compiles (the demo, evaluation); GPU code unchanged
+    cfg = parse(argv)
+    if compiles_mjx(cfg):
+        xla_cpu.use_classic_cpu_emitters()  # shorter CPU compiles of MJX programs; GPU code unchanged
     from common.errors import CheckpointError, ConfigError
 
-    cfg = parse(argv)
     try:
         dispatch(cfg)
     except ConfigError as e:  # a value the user set: name it, no traceback from deep inside
         raise SystemExit(f"config error: {e}") from None
     except CheckpointError as e:
         raise SystemExit(f"checkpoint error: {e}") from None
+
+
+def compiles_mjx(cfg: object) -> bool:
+    """Whether the subcommand compiles MJX programs (all but a plain `eval`). XLA:CPU's classic emitters compile
+    those in a third to a half less time (common/xla_cpu.py) but run the evaluation's policy networks 1.3-2.5x
+    slower (benchmarks/RESULTS.md), so `eval` without --also-mjx keeps XLA's default."""
+    from evaluation.run import EvalRun
+
+    return not isinstance(cfg, EvalRun) or cfg.also_mjx
 
 
 def dispatch(cfg: object) -> None:

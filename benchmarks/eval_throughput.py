@@ -1,66 +1,47 @@
-"""CPU evaluation speed: simulated seconds per second of core time, policy included.
+"""CPU evaluation speed, end to end: whole `train.py eval` commands timed by the wall clock, as a user meets them.
 
-Runs the evaluation suite's episodes (C MuJoCo twin, batched observations, one batched policy call per step)
-with (a) the standing policy and (b) a teacher-sized network with random weights (the default
-NetworkConfig), in one process, then (b) again over all cores. Target: >= 50x real time per core.
+For each suite (default, full) it runs `python train.py eval --policy P1 P2 P3 [--full] --workers W` in a fresh
+process (imports, checkpoint loading, compiling, map generation and every episode included) and reports the wall
+time, the simulated seconds of all episodes (from suite.json), x real time per core (simulated / (wall x cores)),
+and the speed-up from 1 to 2 workers. Targets: the full suite for three policies >= 50x real time per core, the
+default suite for three policies <= 15 s, >= 1.8x from 1 to 2 workers.
 
-Usage: python benchmarks/eval_throughput.py [--episodes 14] [--workers 2]
+Usage: python benchmarks/eval_throughput.py [--policy checkpoints/teacher checkpoints/student checkpoints/bc]
+       [--suites default full] [--workers 1 2] [--split dev]
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import json
 import os
 import pathlib
+import subprocess
+import sys
 import tempfile
 import time
 
-import envs
-from evaluation import episodes as episodes_lib
-from evaluation import policy as policy_lib
-from evaluation import runner
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def teacher_sized(path: str) -> policy_lib.Policy:
-    from teacher.checkpoint import TeacherEvalPolicy
-
-    return TeacherEvalPolicy(path)
-
-
-def make_teacher(tmp: str) -> str:
-    from teacher import checkpoint
-    from teacher.config import TeacherRun
-
-    run = TeacherRun()
-    _, params = checkpoint.template(run)
-    return str(checkpoint.save(pathlib.Path(tmp) / "teacher", run, params, {}))
-
-
-def measure(label: str, factory: policy_lib.PolicyFactory, episodes: list, workers: int, batch: int) -> dict:
-    cfg = envs.rough()
-    runner.run_episodes(cfg, factory, episodes[:1], workers=1, batch=1)  # warm-up: compile the policy and generator
-    t0, c0 = time.perf_counter(), os.times()
-    results = runner.run_episodes(cfg, factory, episodes, workers=workers, batch=batch)
-    wall = time.perf_counter() - t0
-    c1 = os.times()
-    core = (
-        (c1.user - c0.user)
-        + (c1.system - c0.system)
-        + (c1.children_user - c0.children_user)
-        + (c1.children_system - c0.children_system)
-    )
-    sim = sum(r.duration_s for r in results)
+def measure(policies: list[str], suite: str, workers: int, split: str) -> dict:
+    with tempfile.TemporaryDirectory() as out:
+        argv = [sys.executable, str(ROOT / "train.py"), "eval", "--policy", *policies, "--workers", str(workers)]
+        argv += ["--split", split, "--out-dir", out] + (["--full"] if suite == "full" else [])
+        t0 = time.perf_counter()
+        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, env={**os.environ, "JAX_PLATFORMS": "cpu"})
+        wall = time.perf_counter() - t0
+        episodes = json.loads((pathlib.Path(out) / "suite.json").read_text())["episodes"]
+    simulated = sum(e["duration_s"] for eps in episodes.values() for e in eps)
+    cores = os.cpu_count() or 1
     row = {
-        "policy": label,
+        "suite": suite,
+        "policies": len(policies),
         "workers": workers,
-        "episodes": len(episodes),
-        "simulated_s": round(sim, 1),
-        "wall_s": round(wall, 2),
-        "core_s": round(core, 2),
-        "x_real_time_per_core": round(sim / max(core, 1e-9), 1),
-        "x_real_time_wall": round(sim / wall, 1),
+        "episodes": sum(len(eps) for eps in episodes.values()),
+        "simulated_s": round(simulated, 1),
+        "wall_s": round(wall, 1),
+        "x_real_time_per_core": round(simulated / (wall * cores), 1),
     }
     print(json.dumps(row), flush=True)
     return row
@@ -68,23 +49,22 @@ def measure(label: str, factory: policy_lib.PolicyFactory, episodes: list, worke
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=14)
-    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--policy", nargs="+", default=[f"checkpoints/{p}" for p in ("teacher", "student", "bc")])
+    parser.add_argument("--suites", nargs="+", default=["default", "full"], choices=["default", "full"])
+    parser.add_argument("--workers", nargs="+", type=int, default=[1, 2])
+    parser.add_argument("--split", default="dev", choices=["dev", "test"])
     args = parser.parse_args()
-    episodes = episodes_lib.suite(levels=(0, 5), seeds=1)[: args.episodes]
-    with tempfile.TemporaryDirectory() as tmp:
-        teacher = functools.partial(teacher_sized, make_teacher(tmp))
-        rows = [
-            measure("standing (zero)", policy_lib.zero_policy, episodes, 1, len(episodes)),
-            measure("teacher-sized MLP", teacher, episodes, 1, len(episodes)),
-            measure("teacher-sized MLP", teacher, episodes, args.workers, -(-len(episodes) // args.workers)),
-        ]
-    print("\n| policy | processes | episodes | simulated [s] | wall [s] | core [s] | x real time per core |")
-    print("|---|---|---|---|---|---|---|")
+    rows = [measure(args.policy, s, w, args.split) for s in args.suites for w in args.workers]
+    print(
+        f"\n{os.cpu_count()} cores\n| suite | policies | workers | episodes | simulated [s] | wall [s] | x real time "
+        "per core | speed-up over 1 worker |\n|---|---|---|---|---|---|---|---|"
+    )
     for r in rows:
+        one = next((o for o in rows if o["suite"] == r["suite"] and o["workers"] == 1), None)
+        speedup = f"{one['wall_s'] / r['wall_s']:.2f}x" if one else "-"
         print(
-            f"| {r['policy']} | {r['workers']} | {r['episodes']} | {r['simulated_s']} | {r['wall_s']} | {r['core_s']} "
-            f"| {r['x_real_time_per_core']} |"
+            f"| {r['suite']} | {r['policies']} | {r['workers']} | {r['episodes']} | {r['simulated_s']} | {r['wall_s']} "
+            f"| {r['x_real_time_per_core']} | {speedup} |"
         )
 
 

@@ -35,10 +35,22 @@ class TwinStep:
 
 
 class MujocoTwin:
-    """`num_envs` envs in C MuJoCo. `reset` takes each episode's terrain, randomization and command explicitly."""
+    """`num_envs` envs in C MuJoCo. `reset` takes each episode's terrain, randomization and command explicitly.
 
-    def __init__(self, cfg: EnvConfig, num_envs: int = 1) -> None:
+    `latency_s` (a whole number of physics steps, at most one control step) delays what the robot does and what
+    it reports, as a real robot's computer and bus do: an action reaches the servos `latency_s` after the control
+    step starts (the previous targets hold until then), and the observation a step returns is the state
+    `latency_s` before its end. 0 is MJX's timing."""
+
+    def __init__(self, cfg: EnvConfig, num_envs: int = 1, latency_s: float = 0.0) -> None:
         self.cfg = validate(cfg)
+        delay = latency_s / cfg.physics.timestep
+        if latency_s < 0 or abs(delay - round(delay)) > 1e-6 or round(delay) > cfg.substeps:
+            raise ValueError(
+                f"latency {latency_s * 1e3:g} ms must be a whole number of {cfg.physics.timestep * 1e3:g} ms physics "
+                f"steps from 0 to the control step's {cfg.ctrl_dt * 1e3:g} ms"
+            )
+        self.delay = int(round(delay))  # physics steps
         t = cfg.terrain
         base = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
         self.models = [copy.deepcopy(base) for _ in range(num_envs)]
@@ -47,6 +59,8 @@ class MujocoTwin:
         self.default_pose = robot.default_pose(base)
         self.home_qpos = np.array(base.key("home").qpos, np.float64)
         self.foot_geoms = robot.ids(base, mujoco.mjtObj.mjOBJ_GEOM, robot.FEET)
+        self.foot_of_geom = np.full(base.ngeom, -1)  # geom id -> foot index 0..3 (FR, FL, RR, RL), else -1
+        self.foot_of_geom[self.foot_geoms] = np.arange(len(self.foot_geoms))
         self.calf_bodies = robot.ids(base, mujoco.mjtObj.mjOBJ_BODY, robot.CALVES)
         self.trunk_body = base.body(robot.TRUNK).id
         self.mass = float(base.body_subtreemass[1])
@@ -61,6 +75,8 @@ class MujocoTwin:
         self.push_world = np.zeros((num_envs, 3))
         self.foot_force = np.zeros((num_envs, 4))
         self.rngs = [np.random.default_rng(i) for i in range(num_envs)]
+        self.targets = np.zeros((num_envs, robot.NUM_JOINTS))  # the servos' current targets [rad]
+        self.seen = {"qpos": self.qpos, "qvel": self.qvel, "foot_force": self.foot_force.copy()}  # what is observed
 
     # --------------------------------------------------------------------------------------------
 
@@ -100,6 +116,7 @@ class MujocoTwin:
             mujoco.mj_resetData(m, d)
             d.qpos[:] = q
             d.ctrl[:] = self.default_pose
+        self.targets[:] = self.default_pose
         self.command = np.array(command, np.float32).reshape(self.num_envs, 3)
         self.heading = np.full(self.num_envs, np.nan) if heading is None else np.asarray(heading, float)
         self._steer()
@@ -107,7 +124,16 @@ class MujocoTwin:
         self.push_world[:] = 0.0
         self.foot_force[:] = 0.0
         self.rngs = [np.random.default_rng(s) for s in (seeds if seeds is not None else range(self.num_envs))]
+        self.seen = {"qpos": self.qpos, "qvel": self.qvel, "foot_force": self.foot_force.copy()}
         return self.observe()
+
+    def set_command(self, i: int, command: np.ndarray, heading: float) -> None:
+        """Give env i a new command [3] from the next step on; `heading` [rad] is held as at reset (NaN: none)."""
+        self.command[i] = command
+        self.heading[i] = heading
+        if np.isfinite(heading):
+            yaw = observations.base_quantities(np, self.datas[i].qpos[None], self.datas[i].qvel[None])["yaw"]
+            self.command[i, 2] = commands.yaw_rate_to_heading(np, self.cfg.commands, heading, yaw)[0]
 
     def set_push(self, i: int, force_world: np.ndarray) -> None:
         """External force on env i's trunk [N] (world frame), applied from the next step on."""
@@ -128,13 +154,22 @@ class MujocoTwin:
         cfg = self.cfg
         active = np.ones(self.num_envs, bool) if active is None else active
         actions = np.clip(np.asarray(actions, np.float32), -cfg.action_clip, cfg.action_clip)
+        seen_qpos, seen_qvel, seen_force = self.seen["qpos"].copy(), self.seen["qvel"].copy(), self.seen["foot_force"]
+        seen_force = seen_force.copy()
         for i in np.flatnonzero(active):
             m, d = self.models[i], self.datas[i]
-            d.ctrl[:] = self.default_pose + cfg.action_scale * actions[i] - self.dr[i].joint_offset
+            target = self.default_pose + cfg.action_scale * actions[i] - self.dr[i].joint_offset
             d.xfrc_applied[self.trunk_body, :3] = self.push_world[i]
-            mujoco.mj_step(m, d, nstep=cfg.substeps)
-            self.foot_force[i] = self._foot_forces(d)
+            if self.delay == 0:
+                d.ctrl[:] = target
+                mujoco.mj_step(m, d, nstep=cfg.substeps)
+                self.foot_force[i] = self._foot_forces(d)
+                seen_qpos[i], seen_qvel[i], seen_force[i] = d.qpos, d.qvel, self.foot_force[i]
+            else:
+                self._delayed_step(i, target, seen_qpos, seen_qvel, seen_force)
+            self.targets[i] = target
             self.last_action[i] = actions[i]
+        self.seen = {"qpos": seen_qpos, "qvel": seen_qvel, "foot_force": seen_force}
         qpos = self.qpos
         calf_pos = np.stack([d.xpos[self.calf_bodies] for d in self.datas])
         calf_mat = np.stack([d.xmat[self.calf_bodies] for d in self.datas]).reshape(self.num_envs, 4, 3, 3)
@@ -156,16 +191,34 @@ class MujocoTwin:
         self._steer()
         return self.observe(), info
 
+    def _delayed_step(
+        self, i: int, target: np.ndarray, seen_qpos: np.ndarray, seen_qvel: np.ndarray, seen_force: np.ndarray
+    ) -> None:
+        """Env i's substeps with the latency: the previous targets for the first `delay` substeps (at a whole
+        control step of latency, all of them: the new ones act from the next step on), and its observed state
+        taken `delay` substeps before the end."""
+        m, d, n = self.models[i], self.datas[i], self.cfg.substeps
+        for s in range(n):
+            if s == n - self.delay:  # the state the robot reports, `delay` substeps before the step ends
+                seen_qpos[i], seen_qvel[i], seen_force[i] = d.qpos, d.qvel, self.foot_force[i]
+            d.ctrl[:] = target if s >= self.delay else self.targets[i]
+            mujoco.mj_step(m, d)
+            self.foot_force[i] = self._foot_forces(d)
+
     def _foot_forces(self, d: mujoco.MjData) -> np.ndarray:
         """Normal contact force per foot [4] [N]: pyramidal condim-3 contacts own 4 constraint rows whose
         forces sum to the normal force (what mj_contactForce decodes), vectorised over contacts."""
-        addr = d.contact.efc_address[: d.ncon]
-        on_foot = (d.contact.geom[: d.ncon, :, None] == self.foot_geoms[None, None]).any(axis=1)  # [ncon, 4]
-        keep = (addr >= 0) & on_foot.any(axis=1)  # knee contacts may have condim 1 (one row): leave them out
+        n = d.ncon
+        if n == 0:
+            return np.zeros(4)
+        contact = d.contact
+        foot = self.foot_of_geom[contact.geom[:n]].max(axis=1)  # -1: no foot in the pair
+        addr = contact.efc_address[:n]
+        keep = (addr >= 0) & (foot >= 0)  # knee contacts may have condim 1 (one row): leave them out
         if not keep.any():
             return np.zeros(4)
-        normal = d.efc_force[addr[keep, None] + np.arange(4)].sum(axis=1)
-        return normal @ on_foot[keep]
+        rows = addr[keep, None] + np.arange(4)
+        return np.bincount(foot[keep], weights=d.efc_force[rows].sum(axis=1), minlength=4)
 
     def observe(self) -> dict[str, np.ndarray]:
         """Observations of every env [E, ...]."""
@@ -174,14 +227,14 @@ class MujocoTwin:
         return observations.observe(
             np,
             self.cfg,
-            qpos=self.qpos.astype(np.float32),
-            qvel=self.qvel.astype(np.float32),
+            qpos=self.seen["qpos"].astype(np.float32),
+            qvel=self.seen["qvel"].astype(np.float32),
             heights=self.heights,
             default_pose=self.default_pose,
             dr_parts=dr,
             last_action=self.last_action,
             command=self.command,
-            foot_force=self.foot_force.astype(np.float32),
+            foot_force=self.seen["foot_force"].astype(np.float32),
             push_world=self.push_world.astype(np.float32),
             noise=noise,
         )

@@ -1,10 +1,10 @@
 """The CPU evaluation suite: policies rolled out in C MuJoCo (the twin of envs/twin.py) over terrains, commands
 and seeds. Every learning claim of the project is measured here.
 
-    episodes      the suite's episodes and what each draws (map, robot, start)
+    episodes      the suite's episodes, command classes, splits, and what each draws from its identity
     policy        the Policy protocol, picklable factories, the standing baseline
-    runner        lockstep batches of episodes in the twin, over worker processes
-    tally         per-episode metrics and success
+    runner        fixed-size lockstep groups of episodes in the twin, in this process or on worker processes
+    tally         per-episode metrics and success (the whole command tracked)
     stats         Wilson and mean intervals, rows per policy x terrain x level
     report        suite.json / .csv / success.png and the console table and summary
     run           EvalRun (`train.py eval`) and evaluate()

@@ -16,6 +16,7 @@ def write_report(
     results: dict[str, list[EpisodeResult]],
     out_dir: str,
     gap: list[dict[str, Any]] | None = None,
+    totals: list[dict[str, Any]] | None = None,
 ) -> dict[str, str]:
     """suite.json (rows + every episode [+ the sim-to-sim gap]), suite.csv (rows), success.png and, with a
     gap, sim2sim.csv; returns their paths."""
@@ -26,7 +27,7 @@ def write_report(
     out.mkdir(parents=True, exist_ok=True)
     paths = {"json": str(out / "suite.json"), "csv": str(out / "suite.csv"), "png": str(out / "success.png")}
     episodes = {p: [dataclasses.asdict(r) for r in rs] for p, rs in results.items()}
-    report: dict[str, Any] = {"rows": rows, "episodes": episodes}
+    report: dict[str, Any] = {"totals": totals or [], "rows": rows, "episodes": episodes}
     if gap:
         report["sim2sim"] = gap
         paths["sim2sim"] = str(out / "sim2sim.csv")
@@ -107,10 +108,13 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 
 
 def print_summary(totals: list[dict[str, Any]]) -> None:
-    """One line per policy over all its episodes (stats.overall rows): success, progress, falls."""
+    """One line per policy over all its episodes (stats.overall rows): success, progress, falls, and the success
+    of each command class when there are several."""
     width = max(len(t["policy"]) for t in totals)
     for t in totals:
+        commands = t.get("by_command", {})
+        per_command = "  " + " ".join(f"{c} {v:.2f}" for c, v in commands.items()) if len(commands) > 1 else ""
         print(
             f"{t['policy']:<{width}}  success {t['success_rate']:.3f} [{t['success_lo']:.2f}, {t['success_hi']:.2f}]"
-            f"  progress {t['progress_m']:.2f} m  falls {t['falls']}/{t['episodes']}"
+            f"  progress {t['progress_m']:.2f} m  falls {t['falls']}/{t['episodes']}{per_command}"
         )

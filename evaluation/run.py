@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import pathlib
 from dataclasses import dataclass
 from typing import Any
@@ -9,9 +10,9 @@ from typing import Any
 from envs.config import EnvConfig
 from envs.terrain import TERRAIN_NAMES, TerrainName
 from evaluation import report, terrain_file
-from evaluation.episodes import COMMANDS, Episode, suite
+from evaluation.episodes import DEFAULT_COMMANDS, FULL_COMMANDS, CommandName, Episode, Split, suite
 from evaluation.policy import PolicyFactory
-from evaluation.runner import run_episodes
+from evaluation.runner import POLICY_BATCH, run_policies, worker_pool
 from evaluation.stats import aggregate, overall
 
 
@@ -22,8 +23,13 @@ class EvalRun:
     policy: tuple[str, ...] = ()
     """Checkpoint directories (teacher, student or BC; the kind is read from the checkpoint), or `zero` for
     the standing baseline. Several are compared on the same episodes."""
+    split: Split = "dev"
+    """Which seeds: `dev` for tuning, ablations and picking a run; `test` only for the numbers you report."""
     full: bool = False
-    """The full suite: 5 seeds x forward, lateral and turning commands (default: 2 seeds, forward)."""
+    """The full suite: 5 seeds x every command class (forward, lateral, turning, stand, backward, fast, change);
+    default: 2 seeds, forward."""
+    commands: tuple[CommandName, ...] = ()
+    """Command classes to run instead of the suite's (evaluation/episodes.py COMMANDS)."""
     levels: tuple[int, ...] = (0, 3, 5, 7, 9)
     """Difficulty levels of the suite."""
     seeds: int = 0
@@ -45,7 +51,10 @@ class EvalRun:
     out_dir: str = "runs/eval"
     """Where suite.json, suite.csv and success.png go."""
     workers: int = 0
-    """Processes (0 = one per core)."""
+    """Processes stepping the episodes (0: one per core, fewer for a small suite; 1: this process only)."""
+    latency_ms: tuple[float, ...] = (0.0,)
+    """Evaluate each policy with each of these action and observation delays [ms] (whole physics steps, at most
+    one control step; e.g. 0 10 20): how close it is to the delays a real robot has."""
     also_mjx: bool = False
     """Also roll the same episodes out in MJX on CPU (the training simulator) and report the sim-to-sim gap."""
 
@@ -60,7 +69,7 @@ def episodes_for(run: EvalRun, cfg: EnvConfig) -> tuple[EnvConfig, list[Episode]
         bad = [lv for lv in run.levels if not 0 <= lv < cfg.terrain.num_levels]
         if bad:
             raise ValueError(f"--levels: {bad} outside 0..{cfg.terrain.num_levels - 1}")
-        return cfg, suite(run.full, run.levels, seeds, None, run.terrains)
+        return cfg, suite(run.full, run.levels, seeds, run.commands or None, run.terrains, run.split)
     heights = terrain_file.pad_square(terrain_file.load(run.terrain_file, run.terrain_cell, run.terrain_height))
     user_cfg = terrain_file.config_for(cfg, heights, run.terrain_cell)
     start = run.start or (0.0, 0.0)
@@ -68,13 +77,18 @@ def episodes_for(run: EvalRun, cfg: EnvConfig) -> tuple[EnvConfig, list[Episode]
     if max(abs(start[0]), abs(start[1])) >= half:
         raise ValueError(f"--start {start} is outside the walkable map (|x|, |y| < {half:.2f} m)")
     name = f"file:{pathlib.Path(run.terrain_file).name}"
-    commands = tuple(COMMANDS) if run.full else ("forward",)
+    commands = run.commands or (FULL_COMMANDS if run.full else DEFAULT_COMMANDS)
     eps = [
-        Episode(terrain=-1, level=0, seed=s, command=c, start=start, heights=heights, terrain_name=name)
+        Episode(-1, 0, s, c, split=run.split, start=start, heights=heights, terrain_name=name)
         for c in commands
         for s in range(seeds or (5 if run.full else 2))
     ]
     return user_cfg, eps
+
+
+def label(name: str, latency_ms: float, latencies: tuple[float, ...]) -> str:
+    """A policy's name in the reports: with its latency when the run has several."""
+    return f"{name} @{latency_ms:g}ms" if len(latencies) > 1 else name
 
 
 def evaluate(
@@ -84,10 +98,23 @@ def evaluate(
     `table` is False. Returns the rows (policy x terrain x level), the report paths and one total per policy
     (for report.print_summary)."""
     cfg, episodes = episodes_for(run, cfg)
-    results = {
-        name: run_episodes(cfg, factory, episodes, nominal=run.nominal, workers=run.workers or None)
+    for ms in run.latency_ms:  # (the twin checks it too; here, before any episode runs)
+        steps = ms / 1e3 / cfg.physics.timestep
+        if ms < 0 or abs(steps - round(steps)) > 1e-6 or ms / 1e3 > cfg.ctrl_dt + 1e-9:
+            raise ValueError(
+                f"--latency-ms {ms:g}: must be a whole number of {cfg.physics.timestep * 1e3:g} ms physics steps "
+                f"from 0 to the {cfg.ctrl_dt * 1e3:g} ms control step"
+            )
+    if run.also_mjx and run.latency_ms != (0.0,):
+        raise ValueError("--also-mjx compares the simulators without latency: leave --latency-ms at 0")
+    policies = {
+        label(name, ms, run.latency_ms): (factory, ms / 1e3)
         for name, factory in factories.items()
+        for ms in run.latency_ms
     }
+    jobs = len(policies) * -(-len(episodes) // POLICY_BATCH)
+    with worker_pool(run.workers or min(os.cpu_count() or 1, jobs)) as pool:
+        results = run_policies(cfg, policies, episodes, run.nominal, pool)
     rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
     if table:
         report.print_table(rows)
@@ -102,10 +129,11 @@ def evaluate(
         sim2sim.print_gap(gap)
         results.update({f"{name} [mjx]": rs for name, rs in mjx_results.items()})
         rows = rows + [{**row, "policy": f"{row['policy']} [mjx]"} for row in mjx_rows]
-    paths = report.write_report(rows, results, run.out_dir, gap)
+    totals = [overall(name, rs) for name, rs in results.items()]
+    paths = report.write_report(rows, results, run.out_dir, gap, totals)
     if run.video:
         factory = next(iter(factories.values()))
         from evaluation import video
 
         paths["video"] = video.render_video(cfg, factory, episodes[0], run.video, nominal=run.nominal) or ""
-    return rows, paths, [overall(name, rs) for name, rs in results.items()]
+    return rows, paths, totals

@@ -1,56 +1,84 @@
-"""Episodes in C MuJoCo (the twin): lockstep batches in one process, batches over worker processes."""
+"""Episodes in C MuJoCo (the twin): fixed-size lockstep groups, in this process or on worker processes.
+
+A group is up to POLICY_BATCH (16) episodes stepped together with one policy instance and one policy call per
+control step, its observation batch padded to POLICY_BATCH rows. XLA computes a row of a batched call the same way
+whatever the other rows hold and wherever the row sits, but not for every batch size (a matmul of 1 or 64 rows
+can differ in the last bit from one of 16 or 32, and a walking robot turns that into a different episode), so with
+the size fixed an episode's result depends on the episode alone: not on the suite, its group or the worker
+count. Groups run in this process or on a pool of worker processes kept for a whole `train.py eval` (threads
+scale to 1.1-1.3x on two cores: the twin's many small numpy operations hold the GIL), each building a policy
+once and keeping it for every group it runs.
+"""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import multiprocessing as mp
 import os
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
 
 from envs.config import EnvConfig
-from evaluation.episodes import HEADING_HOLD, Episode, episode_dr, episode_map, nominal_config, start_qpos
+from evaluation.episodes import Episode, command_at, episode_dr, episode_map, identity_seed, nominal_config, start_qpos
 from evaluation.policy import Policy, PolicyFactory
 from evaluation.tally import EpisodeResult, Tally
 
+POLICY_BATCH = 16  # rows of every policy call
 
-class Runner:
-    """Episodes in lockstep in one process: one batched twin, one batched policy call per control step."""
 
-    def __init__(self, cfg: EnvConfig, policy: Policy, nominal: bool) -> None:
-        self.cfg = nominal_config(cfg) if nominal else cfg
-        self.policy = policy
-        self.nominal = nominal
+def pad_rows(x: np.ndarray, rows: int) -> np.ndarray:
+    """`x` [n, ...] with its last row repeated up to `rows` rows."""
+    return np.concatenate([x, np.repeat(x[-1:], rows - len(x), axis=0)]) if len(x) < rows else x
 
-    def run(self, episodes: Sequence[Episode]) -> list[EpisodeResult]:
-        from envs.twin import MujocoTwin
 
-        cfg, n = self.cfg, len(episodes)
-        twin = MujocoTwin(cfg, n)
-        heights = np.stack([episode_map(cfg, ep) for ep in episodes])
-        hold = np.array([HEADING_HOLD[ep.command] for ep in episodes])
-        tally = Tally(cfg, episodes, twin.mass)
-        obs = twin.reset(
-            heights,
-            [episode_dr(cfg, ep, self.nominal) for ep in episodes],
-            start_qpos(cfg, episodes, heights, twin.home_qpos),
-            tally.cmd,
-            seeds=[ep.seed for ep in episodes],
-            heading=np.where(hold, 0.0, np.nan),
-        )
-        first = np.ones(n, bool)
-        pushes = Pushes(cfg, [30_000 + ep.seed for ep in episodes], enabled=not self.nominal)
-        for t in range(cfg.episode_steps):
-            actions = np.asarray(self.policy(obs, first), np.float32)
-            first[:] = False
-            pushes.apply(twin, t)
-            obs, info = twin.step(actions, tally.alive)
-            tally.add(twin.qpos, twin.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
-            if not tally.alive.any():
-                break
-        return tally.results()
+def run_group(
+    cfg: EnvConfig, policy: Policy, episodes: Sequence[Episode], nominal: bool, latency_s: float = 0.0
+) -> list[EpisodeResult]:
+    """Up to POLICY_BATCH episodes in lockstep in one twin, `policy` acting on them all (padded)."""
+    from envs.twin import MujocoTwin
+
+    cfg = nominal_config(cfg) if nominal else cfg
+    n = len(episodes)
+    twin = MujocoTwin(cfg, n, latency_s)
+    heights = np.stack([episode_map(cfg, ep) for ep in episodes])
+    tally = Tally(cfg, episodes, twin.mass)
+    first_commands = [command_at(ep, 0) for ep in episodes]
+    obs = twin.reset(
+        heights,
+        [episode_dr(cfg, ep, nominal) for ep in episodes],
+        start_qpos(cfg, episodes, heights, twin.home_qpos),
+        np.stack([c for c, _ in first_commands]),
+        seeds=[identity_seed(ep, "noise") for ep in episodes],
+        heading=np.array([h for _, h in first_commands]),
+    )
+    changes = _command_changes(cfg, episodes)
+    first = np.ones(n, bool)
+    pushes = Pushes(cfg, [identity_seed(ep, "pushes") for ep in episodes], enabled=not nominal)
+    for t in range(cfg.episode_steps):
+        for i, command, heading in changes.get(t, ()):
+            twin.set_command(i, command, heading)
+        padded = {k: pad_rows(v, POLICY_BATCH) for k, v in obs.items()}
+        actions = np.asarray(policy(padded, pad_rows(first, POLICY_BATCH)), np.float32)[:n]
+        first[:] = False
+        pushes.apply(twin, t)
+        obs, info = twin.step(actions, tally.alive)
+        tally.add(twin.qpos, twin.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
+        if not tally.alive.any():
+            break
+    return tally.results()
+
+
+def _command_changes(cfg: EnvConfig, episodes: Sequence[Episode]) -> dict[int, list[tuple[int, np.ndarray, float]]]:
+    """{control step: [(episode index, command, heading)]} for the segments after the first."""
+    changes: dict[int, list[tuple[int, np.ndarray, float]]] = {}
+    for i, ep in enumerate(episodes):
+        for k in range(1, len(ep.segments)):
+            step = round(ep.segments[k].start * cfg.episode_steps)
+            changes.setdefault(step, []).append((i, *command_at(ep, k)))
+    return changes
 
 
 class Pushes:
@@ -81,10 +109,25 @@ class Pushes:
                 twin.set_push(i, np.zeros(3))
 
 
-def _worker(args: tuple[EnvConfig, PolicyFactory, bool, list[Episode]]) -> list[EpisodeResult]:
-    cfg, factory, nominal, episodes = args
-    os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    return Runner(cfg, factory(), nominal).run(episodes)
+def _run_group_job(job: tuple) -> list[EpisodeResult]:
+    """A worker process's task: one group (the policy built, or taken from the process's cache, by its factory)."""
+    cfg, factory, group, nominal, latency_s = job
+    return run_group(cfg, factory(), group, nominal, latency_s)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int | None) -> Iterator[Any]:
+    """`workers` processes (None or 0: one per core) kept for every run_episodes call inside the block: their
+    start-up (imports, loading and compiling a policy) is paid once per run, not once per policy or group. One
+    worker is no pool: the groups run in this process."""
+    n = workers or os.cpu_count() or 1
+    if n == 1:
+        yield None
+        return
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")  # inherited by the workers (a GPU would be shared by all)
+    # spawn, not fork: a forked JAX runtime can deadlock.
+    with mp.get_context("spawn").Pool(n) as pool:
+        yield pool
 
 
 def run_episodes(
@@ -92,15 +135,43 @@ def run_episodes(
     factory: PolicyFactory,
     episodes: Sequence[Episode],
     nominal: bool = False,
-    workers: int | None = None,
-    batch: int = 16,
+    pool: Any = None,
+    latency_s: float = 0.0,
 ) -> list[EpisodeResult]:
-    """Roll out every episode; `workers` processes (default: the machine's cores), `batch` episodes in lockstep."""
-    workers = workers or os.cpu_count() or 1
-    chunks = [list(episodes[i : i + batch]) for i in range(0, len(episodes), batch)]
-    jobs = [(cfg, factory, nominal, c) for c in chunks]
-    if workers == 1 or len(chunks) == 1:
-        return [r for job in jobs for r in _worker(job)]
-    # spawn, not fork: a forked JAX runtime can deadlock.
-    with mp.get_context("spawn").Pool(min(workers, len(chunks))) as pool:
-        return [r for part in pool.map(_worker, jobs) for r in part]
+    """Roll out every episode under one policy (see run_policies); results in the order of `episodes`."""
+    return run_policies(cfg, {"": (factory, latency_s)}, episodes, nominal, pool)[""]
+
+
+def run_policies(
+    cfg: EnvConfig,
+    policies: dict[str, tuple[PolicyFactory, float]],
+    episodes: Sequence[Episode],
+    nominal: bool = False,
+    pool: Any = None,
+) -> dict[str, list[EpisodeResult]]:
+    """Every episode under every named (policy factory, latency [s]), in groups of POLICY_BATCH, in this process
+    or on `pool` (worker_pool: all policies' groups in one queue, so no worker waits for another policy to end);
+    each policy's results in the order of `episodes`.
+
+    A group steps until its longest episode ends, its policy batch full size all along, so episodes of one
+    command class (of similar length: `stand` and `turning` never reach the map's edge) are grouped together, the
+    longest first so that the workers finish together. Grouping changes no result (see the module docstring)."""
+    order = sorted(range(len(episodes)), key=lambda i: (-_expected_length(episodes[i]), i))
+    groups = [order[i : i + POLICY_BATCH] for i in range(0, len(order), POLICY_BATCH)]
+    tasks = [(name, group) for group in groups for name in policies]  # longest groups of every policy first
+    jobs = [(cfg, policies[name][0], [episodes[i] for i in group], nominal, policies[name][1]) for name, group in tasks]
+    use_pool = pool is not None and len(jobs) > 1
+    parts = pool.map(_run_group_job, jobs, chunksize=1) if use_pool else map(_run_group_job, jobs)
+    results: dict[str, list[EpisodeResult | None]] = {name: [None] * len(episodes) for name in policies}
+    for (name, group), part in zip(tasks, parts):
+        for i, r in zip(group, part):
+            results[name][i] = r
+    return results  # type: ignore[return-value]
+
+
+def _expected_length(ep: Episode) -> float:
+    """A guess at how long the episode lasts, for grouping only: standing and turning never reach the map's edge
+    zone, the others do the sooner the faster they go (1 / their fastest speed)."""
+    speed = max(float(np.hypot(*seg.command[:2])) for seg in ep.segments)
+    turning = any(not seg.hold_heading for seg in ep.segments)
+    return math.inf if speed == 0 or turning else 1.0 / speed

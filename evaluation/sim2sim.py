@@ -1,10 +1,11 @@
 """The sim-to-sim gap: the CPU evaluation's episodes rolled out again in MJX (on CPU), the simulator of training.
 
-Each episode gets the same height map, randomized parameters, start pose and command (with the same heading
-hold) as in C MuJoCo (evaluation/runner.py), through `Go1Env.reset_explicit`; observation noise and pushes follow
-the same distributions but come from JAX's RNG, so single episodes differ and only statistics compare. The
-metrics are the same `Tally`. One difference of bookkeeping: when an episode ends, the MJX env has already
-auto-reset, so its last step counts with the fresh state's zero velocity (one step of `ctrl_dt` per episode).
+Each episode gets the same height map, randomized parameters, start pose and commands (with the same heading
+hold, and the same change of command where its class has one) as in C MuJoCo (evaluation/runner.py), through
+`Go1Env.reset_explicit`; observation noise and pushes follow the same distributions but come from JAX's RNG, so
+single episodes differ and only statistics compare. The metrics are the same `Tally`. One difference of
+bookkeeping: when an episode ends, the MJX env has already auto-reset, so its last step counts with the fresh
+state's zero velocity (one step of `ctrl_dt` per episode).
 
 A policy that succeeds here and fails in C MuJoCo exploits MJX (float32, few solver iterations, its own
 height-field collision); `train.py eval --also-mjx` prints the difference per policy and terrain.
@@ -48,15 +49,10 @@ class MjxSuite:
         self.env = Go1Env(self.cfg)
         heights = np.stack([episodes_lib.episode_map(self.cfg, ep) for ep in episodes])
         drs = [episodes_lib.episode_dr(self.cfg, ep, nominal) for ep in episodes]
-        hold = np.array([episodes_lib.HEADING_HOLD[ep.command] for ep in episodes])
-        n = len(episodes)
-        command = commands_lib.Command(
-            value=jnp.asarray([episodes_lib.COMMANDS[ep.command] for ep in episodes], jnp.float32),
-            heading=jnp.zeros(n),
-            heading_mode=jnp.asarray(hold),
-        )
+        command = self.command(0)
         qpos = episodes_lib.start_qpos(self.cfg, episodes, heights, self.env.home_qpos)
-        keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray([40_000 + ep.seed for ep in episodes]))
+        seeds = np.asarray([episodes_lib.identity_seed(ep, "mjx") for ep in episodes], np.uint32)
+        keys = jax.vmap(jax.random.PRNGKey)(jnp.asarray(seeds))
         self._start = (
             keys,
             jnp.asarray(heights),
@@ -69,13 +65,40 @@ class MjxSuite:
         self._reset = jax.jit(jax.vmap(self.env.reset_explicit))
         self._step = jax.jit(jax.vmap(self.env.step))
         self.mass = float(self.env.mj_model.body_subtreemass[1])
+        n_steps = self.cfg.episode_steps
+        self.changes = {  # control step -> [E] bool: the episodes whose next segment starts then
+            t: np.array(
+                [
+                    episodes_lib.segment_at(ep, t, n_steps) != episodes_lib.segment_at(ep, t - 1, n_steps)
+                    for ep in self.episodes
+                ]
+            )
+            for t in range(1, n_steps)
+            if any(round(seg.start * n_steps) == t for ep in self.episodes for seg in ep.segments)
+        }
+
+    def command(self, step: int) -> commands_lib.Command:
+        """Every episode's command at control step `step` (its segment's; heading mode where it holds one)."""
+        parts = [
+            episodes_lib.command_at(ep, episodes_lib.segment_at(ep, step, self.cfg.episode_steps))
+            for ep in self.episodes
+        ]
+        held = np.array([np.isfinite(h) for _, h in parts])
+        return commands_lib.Command(
+            value=jnp.asarray(np.stack([c for c, _ in parts]), jnp.float32),
+            heading=jnp.asarray(np.where(held, episodes_lib.HEADING, 0.0), jnp.float32),
+            heading_mode=jnp.asarray(held),
+        )
 
     def run(self, policy: Policy) -> list[EpisodeResult]:
         """Roll every episode out under `policy` (a batch of observations -> actions, as for the twin)."""
         state = self._reset(*self._start)
         tally = Tally(self.cfg, self.episodes, self.mass)
         first = np.ones(len(self.episodes), bool)
-        for _ in range(self.cfg.episode_steps):
+        for t in range(self.cfg.episode_steps):
+            if t in self.changes:  # a segment begins: its command replaces the old one in those episodes
+                command = _where_rows(self.changes[t], self.command(t), state.info["command"])
+                state = state.replace(info={**state.info, "command": command})
             obs = {k: np.asarray(v) for k, v in state.obs.items()}
             actions = np.asarray(policy(obs, first), np.float32)
             first[:] = False
@@ -85,6 +108,12 @@ class MjxSuite:
             if not tally.alive.any():
                 break
         return tally.results()
+
+
+def _where_rows(rows: np.ndarray, new: commands_lib.Command, old: commands_lib.Command) -> commands_lib.Command:
+    """`new` in the episodes where `rows` [E] is True, `old` elsewhere."""
+    mask = jnp.asarray(rows)
+    return jax.tree.map(lambda a, b: jnp.where(mask.reshape((-1,) + (1,) * (a.ndim - 1)), a, b), new, old)
 
 
 def _host(state: Any) -> dict[str, np.ndarray]:

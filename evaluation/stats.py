@@ -58,6 +58,7 @@ def aggregate(policy: str, results: Sequence[EpisodeResult]) -> list[dict[str, A
                 "falls": sum(r.fell for r in rs),
                 "lin_vel_error": float(np.mean([r.lin_vel_error for r in rs])),
                 "yaw_rate_error": float(np.mean([r.yaw_rate_error for r in rs])),
+                "heading_error": mean_interval([r.heading_error for r in rs])[0],
                 "mean_abs_torque": float(np.mean([r.mean_abs_torque for r in rs])),
                 "cost_of_transport": mean_interval([r.cost_of_transport for r in rs])[0],
             }
@@ -70,7 +71,8 @@ def terrain_order(name: str) -> int:
 
 
 def overall(policy: str, results: Sequence[EpisodeResult]) -> dict[str, Any]:
-    """One row for a policy over all its episodes: success rate with its interval, mean progress, falls."""
+    """One row for a policy over all its episodes: success rate with its interval, mean progress, falls, and the
+    success rate of each command class."""
     wins = sum(r.success for r in results)
     lo, hi = wilson_interval(wins, len(results))
     return {
@@ -81,4 +83,8 @@ def overall(policy: str, results: Sequence[EpisodeResult]) -> dict[str, Any]:
         "success_hi": hi,
         "progress_m": mean_interval([r.progress for r in results])[0],
         "falls": sum(r.fell for r in results),
+        "by_command": {
+            c: float(np.mean([r.success for r in results if r.command == c]))
+            for c in dict.fromkeys(r.command for r in results)
+        },
     }

@@ -6,7 +6,7 @@ import numpy as np
 
 from envs import terrain as terrain_lib
 from envs.config import EnvConfig
-from evaluation.episodes import COMMANDS, HEADING_HOLD, Episode, episode_dr, episode_map
+from evaluation.episodes import Episode, command_at, episode_dr, episode_map, segment_at
 from evaluation.policy import PolicyFactory
 
 
@@ -23,8 +23,8 @@ def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str,
     qpos[0, 2] += terrain_lib.height_at(
         np, heights[0], ep.start[0], ep.start[1], cfg.terrain.half_extent, cfg.terrain.cell
     )
-    hold = np.array([0.0 if HEADING_HOLD[ep.command] else np.nan])
-    obs = twin.reset(heights, [episode_dr(cfg, ep, nominal)], qpos, np.array([COMMANDS[ep.command]]), heading=hold)
+    command, heading = command_at(ep, 0)
+    obs = twin.reset(heights, [episode_dr(cfg, ep, nominal)], qpos, command[None], heading=np.array([heading]))
     try:  # created after reset: the renderer uploads the height field it finds in the model
         renderer = mujoco.Renderer(twin.models[0], height=360, width=640)
     except Exception as e:  # no OpenGL context: GLFW, EGL and OSMesa fail in different ways
@@ -35,6 +35,8 @@ def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str,
     policy = factory()
     frames, first = [], np.ones(1, bool)
     for t in range(cfg.episode_steps):
+        if t and segment_at(ep, t, cfg.episode_steps) != segment_at(ep, t - 1, cfg.episode_steps):
+            twin.set_command(0, *command_at(ep, segment_at(ep, t, cfg.episode_steps)))
         obs, info = twin.step(np.asarray(policy(obs, first)))
         first[:] = False
         if t % 2 == 0:

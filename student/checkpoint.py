@@ -11,6 +11,7 @@ A run directory holds one per iterate (`iterate_<j>/`), and copies of the best a
 from __future__ import annotations
 
 import copy
+import functools
 import pathlib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -141,11 +142,17 @@ def load_iterates(
     return [io.restore_checked(tmpl, iterate_dir(run_dir, int(j))) for j in iterates]
 
 
+@functools.lru_cache(maxsize=8)
+def _shared(path: str) -> Student:
+    """One loaded student per path and process (see teacher/checkpoint.py _shared)."""
+    return load_student(path)
+
+
 class StudentEvalPolicy:
     """A student as an evaluation policy (evaluation.Policy): keeps each episode's proprio history."""
 
     def __init__(self, path: str | pathlib.Path) -> None:
-        self.student = load_student(path)
+        self.student = _shared(str(pathlib.Path(path).resolve()))
         self.history: np.ndarray | None = None
 
     def __call__(self, obs: dict[str, Any], first: Any) -> Any:
@@ -153,8 +160,6 @@ class StudentEvalPolicy:
         h = self.student.run.network.history_len
         if self.history is None or self.history.shape[0] != frame.shape[0]:
             self.history = np.repeat(frame[:, None], h, axis=1)
-        self.history = np.asarray(
-            networks.push_frame(jnp.asarray(self.history), jnp.asarray(frame), jnp.asarray(first))
-        )
-        action, _ = self.student.apply(self.student.params, jnp.asarray(self.history))
+        self.history = networks.push_frame(self.history, frame, np.asarray(first, bool), xp=np)
+        action, _ = self.student.apply(self.student.params, self.history)
         return np.asarray(action)

@@ -12,6 +12,7 @@ Written atomically (common/checkpoint.py): an interrupted save leaves the previo
 from __future__ import annotations
 
 import copy
+import functools
 import pathlib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -148,11 +149,18 @@ def read_resume(path: pathlib.Path, target: dict[str, Any]) -> dict[str, Any]:
     return io.read_msgpack(f, target, "resume with that version, or start a new run")
 
 
+@functools.lru_cache(maxsize=8)
+def _shared(path: str) -> Teacher:
+    """One loaded teacher per path and process: the evaluation's policy instances (one per group of episodes)
+    share its compiled function instead of compiling their own."""
+    return load_teacher(path)
+
+
 class TeacherEvalPolicy:
     """The teacher as an evaluation policy (evaluation.Policy): deterministic, reads obs["privileged"]."""
 
     def __init__(self, path: str | pathlib.Path) -> None:
-        self.teacher = load_teacher(path)
+        self.teacher = _shared(str(pathlib.Path(path).resolve()))
 
     def __call__(self, obs: dict[str, Any], first: Any) -> Any:
         import numpy as np

@@ -20,45 +20,82 @@ def cfg():
     return smoke_config()
 
 
-def test_episode_metrics_follow_their_definitions() -> None:
+def upright(n: int, yaw: float = 0.0) -> np.ndarray:
+    """qpos [n, 19] of a level base facing `yaw`."""
+    qpos = np.zeros((n, 19))
+    qpos[:, 3], qpos[:, 6] = np.cos(yaw / 2), np.sin(yaw / 2)
+    return qpos
+
+
+def walk(command: str, steps: int, body_vel=(0.0, 0.0), yaw_rate: float = 0.0, yaw: float = 0.0, fell_at=None):
+    """The tally of one episode of `command` whose base moves at `body_vel` [m/s] (facing `yaw`) and turns at
+    `yaw_rate` [rad/s] for `steps` control steps."""
     c = cfg()
-    ep = Episode(terrain=0, level=0, seed=0, command="forward")  # 0.6 m/s
+    tally = Tally(c, [Episode(terrain=0, level=0, seed=0, command=command)], mass=10.0)
+    qvel = np.zeros((1, 18))
+    qvel[0, :2] = [
+        body_vel[0] * np.cos(yaw) - body_vel[1] * np.sin(yaw),
+        body_vel[0] * np.sin(yaw) + body_vel[1] * np.cos(yaw),
+    ]
+    qvel[0, 5] = yaw_rate
+    for t in range(steps):
+        fell = np.array([fell_at == t])
+        tally.add(upright(1, yaw), qvel, np.full((1, 12), 2.0), np.zeros(1), fell, np.zeros(1, bool))
+    return tally.results()[0]
 
-    def result(progress: float = 0.97, fell: bool = False) -> EpisodeResult:
-        tally = Tally(c, [ep], mass=10.0)
-        tally.acc = {
-            "progress": np.array([progress]),
-            "lin_err2": np.array([100 * 0.01]),
-            "yaw_err2": np.array([100 * 0.04]),
-            "torque": np.array([100 * 2.0]),
-            "work": np.array([12.0]),
-            "steps": np.array([100.0]),
-        }
-        tally.fell[:] = fell
-        return tally.results()[0]
 
-    # 100 steps = 2 s: commanded 1.2 m; success needs 0.8 * 1.2 = 0.96 m
-    r = result()
-    assert r.commanded == pytest.approx(1.2) and r.success
-    assert r.lin_vel_error == pytest.approx(0.1) and r.yaw_rate_error == pytest.approx(0.2)
-    assert r.mean_abs_torque == pytest.approx(2.0)
-    assert r.cost_of_transport == pytest.approx(12.0 / (10.0 * 9.81 * 0.97))
-    assert not result(progress=0.95).success
-    assert not result(fell=True).success
+def test_distance_success_follows_its_definition() -> None:
+    # 100 steps = 2 s at 0.6 m/s: commanded 1.2 m; success needs 0.8 * 1.2 = 0.96 m
+    r = walk("forward", 100, body_vel=(0.49, 0.0))
+    assert r.commanded == pytest.approx(1.2) and r.progress == pytest.approx(0.98) and r.success
+    assert r.heading_error == 0.0 and r.lin_vel_error == pytest.approx(0.11)
+    assert r.mean_abs_torque == pytest.approx(2.0) and r.duration_s == pytest.approx(2.0)
+    assert not walk("forward", 100, body_vel=(0.47, 0.0)).success  # 0.94 m
+    assert not walk("forward", 100, body_vel=(0.6, 0.0), fell_at=50).success
+    assert not walk("lateral", 100, body_vel=(0.6, 0.0)).success  # the wrong direction is no progress
+
+
+def test_turning_succeeds_only_if_the_yaw_rate_is_tracked() -> None:
+    """turning = 0.5 m/s forward at 0.5 rad/s: 2 s ask for 1 rad; within 20% of it passes, straight does not."""
+    assert walk("turning", 100, body_vel=(0.5, 0.0), yaw_rate=0.45).success  # 0.9 rad
+    straight = walk("turning", 100, body_vel=(0.5, 0.0), yaw_rate=0.0)
+    assert straight.progress == pytest.approx(1.0) and straight.yaw_commanded == pytest.approx(1.0)
+    assert not straight.success  # full distance, no turn
+    assert not walk("turning", 100, body_vel=(0.5, 0.0), yaw_rate=0.65).success  # 1.3 rad: too much
+
+
+def test_held_headings_and_standing_still_are_part_of_success() -> None:
+    assert not walk("forward", 100, body_vel=(0.6, 0.0), yaw=0.4).success  # 0.4 rad off the held heading
+    assert walk("forward", 100, body_vel=(0.6, 0.0), yaw=0.2).success
+    stand = walk("stand", 100)
+    assert stand.commanded == 0.0 and stand.drift == 0.0 and stand.success
+    drifting = walk("stand", 100, body_vel=(0.3, 0.0))  # 0.6 m in 2 s
+    assert drifting.drift == pytest.approx(0.6) and not drifting.success
+
+
+def test_a_command_change_scores_each_segment_with_its_own_command() -> None:
+    """`change`: forward for the first half, sideways for the second; walking forward throughout covers half."""
+    forward_only = walk("change", 100, body_vel=(0.6, 0.0))
+    assert forward_only.commanded == pytest.approx(0.6 * 1.0 + 0.4 * 1.0)
+    assert forward_only.progress == pytest.approx(0.6) and not forward_only.success
+    c = cfg()
+    tally = Tally(c, [Episode(terrain=0, level=0, seed=0, command="change")], mass=10.0)
+    for t in range(100):
+        qvel = np.zeros((1, 18))
+        qvel[0, :2] = (0.6, 0.0) if t < 50 else (0.0, 0.4)
+        tally.add(upright(1), qvel, np.ones((1, 12)), np.zeros(1), np.zeros(1, bool), np.zeros(1, bool))
+    assert tally.results()[0].progress == pytest.approx(1.0) and tally.results()[0].success
 
 
 def test_tally_sums_only_while_alive() -> None:
     c = cfg()
     eps = [Episode(terrain=0, level=0, seed=s, command="forward") for s in range(2)]
     tally = Tally(c, eps, mass=10.0)
-    qpos = np.zeros((2, 19))
-    qpos[:, 3] = 1.0  # upright, facing +x
     qvel = np.zeros((2, 18))
     qvel[:, 0] = 0.5  # 0.5 m/s forward
-    torques = np.ones((2, 12))
     for t in range(3):
         fell = np.array([t == 0, False])  # episode 0 falls on the first step (which still counts)
-        tally.add(qpos, qvel, torques, np.zeros(2), fell, np.zeros(2, bool))
+        tally.add(upright(2), qvel, np.ones((2, 12)), np.zeros(2), fell, np.zeros(2, bool))
     assert list(tally.acc["steps"]) == [1.0, 3.0]
     np.testing.assert_allclose(tally.acc["progress"], [0.5 * c.ctrl_dt, 1.5 * c.ctrl_dt])
     assert [r.fell for r in tally.results()] == [True, False]
@@ -75,7 +112,10 @@ def test_wilson_interval_of_a_known_binomial() -> None:
 
 def test_aggregate_and_reports_are_written_and_parse(tmp_path: pathlib.Path) -> None:
     def res(terrain: str, level: int, ok: bool) -> EpisodeResult:
-        return EpisodeResult(terrain, level, 0, "forward", not ok, 1.0 if ok else 0.1, 1.2, ok, 2.0, 0.1, 0.1, 2.0, 0.5)
+        progress = 1.0 if ok else 0.1
+        return EpisodeResult(
+            terrain, level, 0, "forward", "dev", not ok, progress, 1.2, 0.1, 0.0, 0.0, 0.0, ok, 2.0, 0.1, 0.1, 2.0, 0.5
+        )
 
     results = {
         "a": [res("flat", 0, True), res("flat", 0, False), res("stairs_up", 3, True)],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import pathlib
 
 import numpy as np
@@ -12,7 +13,7 @@ import envs
 from evaluation import episodes, stats
 from evaluation.policy import zero_policy
 from evaluation.run import EvalRun, episodes_for
-from evaluation.runner import run_episodes
+from evaluation.runner import run_episodes, worker_pool
 from tests.helpers import smoke_config
 
 pytestmark = pytest.mark.slow
@@ -40,11 +41,14 @@ def cfg() -> envs.EnvConfig:
 
 def test_scripted_policies_give_the_expected_falls() -> None:
     eps = episodes.suite(levels=(0,), seeds=1, terrains=("flat", "stairs_up"))
-    stand = run_episodes(cfg(), zero_policy, eps, nominal=True, workers=1)
+    stand = run_episodes(cfg(), zero_policy, eps, nominal=True)
     assert [r.fell for r in stand] == [False, False]
     assert all(abs(r.progress) < 0.1 and not r.success for r in stand)  # standing still is no progress
     assert all(r.duration_s == pytest.approx(cfg().episode_s) for r in stand)
-    fall = run_episodes(cfg(), collapse, eps, nominal=True, workers=1)
+    asked_to_stand = episodes.suite(levels=(0,), seeds=1, terrains=("flat",), commands=("stand",))
+    (still,) = run_episodes(cfg(), zero_policy, asked_to_stand, nominal=True)
+    assert still.success and still.drift < 0.05 and still.heading_error < 0.05  # ... but is what `stand` asks
+    fall = run_episodes(cfg(), collapse, eps, nominal=True)
     assert [r.fell for r in fall] == [True, True]
     assert all(r.duration_s < cfg().episode_s and not r.success for r in fall)
 
@@ -57,7 +61,7 @@ def test_mjx_rollout_of_the_suite_agrees_with_c_mujoco_on_scripted_policies() ->
     stand, fall = mjx.run(zero_policy()), mjx.run(collapse())
     assert [r.fell for r in stand] == [False, False] and [r.fell for r in fall] == [True, True]
     assert all(r.duration_s == pytest.approx(cfg().episode_s) and abs(r.progress) < 0.1 for r in stand)
-    c_stand = run_episodes(cfg(), zero_policy, eps, nominal=True, workers=1)
+    c_stand = run_episodes(cfg(), zero_policy, eps, nominal=True)
     for a, b in zip(stand, c_stand):  # the same episode standing still: the same torques within a few %
         assert a.mean_abs_torque == pytest.approx(b.mean_abs_torque, rel=0.05)
     gap = sim2sim.gap_rows(stats.aggregate("zero", c_stand), stats.aggregate("zero", stand))
@@ -74,5 +78,55 @@ def test_user_map_episodes_run(tmp_path: pathlib.Path) -> None:
     run = EvalRun(terrain_file=str(tmp_path / "step.npy"), terrain_cell=0.1, seeds=1, nominal=True)
     user_cfg, eps = episodes_for(run, dataclasses.replace(envs.smoke(), episode_s=0.5))
     assert user_cfg.terrain.cells == 31 and eps[0].name == "file:step.npy"
-    results = run_episodes(user_cfg, zero_policy, eps, nominal=True, workers=1)
+    results = run_episodes(user_cfg, zero_policy, eps, nominal=True)
     assert not results[0].fell
+
+
+def same(result: object) -> str:
+    """A result as text, every field exactly (NaN equals NaN here, unlike in a float comparison)."""
+    return json.dumps(dataclasses.asdict(result))
+
+
+def test_an_episode_is_the_same_alone_in_a_full_batch_and_on_any_worker_count(dummy_teacher: pathlib.Path) -> None:
+    """A JAX policy (the dummy teacher) on 34 episodes: three groups on two worker processes, the same episodes in
+    this process, and episode 33 (the last group's) and episode 5 each run alone give identical results."""
+    from pipeline.policies import policy_factories
+
+    env_cfg, factories = policy_factories((str(dummy_teacher),))
+    (factory,) = factories.values()
+    eps = episodes.suite(levels=(0, 9), seeds=2, terrains=envs.TERRAIN_NAMES, commands=("forward", "turning"))[:34]
+    with worker_pool(2) as pool:
+        two = run_episodes(env_cfg, factory, eps, pool=pool)
+    one = run_episodes(env_cfg, factory, eps)
+    assert [same(r) for r in two] == [same(r) for r in one]
+    for k in (5, 33):
+        (alone,) = run_episodes(env_cfg, factory, [eps[k]])
+        assert same(alone) == same(two[k]), k
+    assert len({r.progress for r in two}) == len(two)  # the episodes differ from one another (a mix-up would show)
+
+
+def test_latency_delays_actions_and_observations() -> None:
+    """With a whole control step of latency the servos keep their old targets through the step and the robot
+    reports the state the step began from; with half of it, the new targets act for the second half."""
+    from envs.twin import MujocoTwin
+
+    c = episodes.nominal_config(cfg())
+    heights = np.zeros((1, c.terrain.cells, c.terrain.cells), np.float32)
+    runs = {}
+    for ms in (0, 10, 20):
+        twin = MujocoTwin(c, 1, latency_s=ms / 1e3)
+        first = twin.reset(
+            heights,
+            [episodes.episode_dr(c, episodes.Episode(0, 0, 0, "forward"), True)],
+            twin.home_qpos[None],
+            np.zeros((1, 3)),
+        )
+        obs, _ = twin.step(np.full((1, 12), 1.0))
+        runs[ms] = (first, obs, twin.datas[0].ctrl.copy(), twin.qpos.copy())
+    default_pose = twin.default_pose
+    np.testing.assert_array_equal(runs[20][2], default_pose)  # old targets all step long
+    assert not np.allclose(runs[10][2], default_pose) and np.allclose(runs[10][2], runs[0][2])  # new ones from 10 ms
+    np.testing.assert_array_equal(runs[20][1]["proprio"][:, :30], runs[20][0]["proprio"][:, :30])  # the start state
+    assert not np.allclose(runs[0][1]["proprio"][:, 6:18], runs[0][0]["proprio"][:, 6:18])  # (it did move)
+    with pytest.raises(ValueError, match="whole number"):
+        MujocoTwin(c, 1, latency_s=0.007)
