@@ -69,6 +69,7 @@ class MujocoTwin:
         self.heights = np.zeros((num_envs, t.cells, t.cells), np.float32)
         nominal = randomize.to_numpy(randomize.nominal())
         self.dr = [nominal] * num_envs
+        self.dr_parts = _stacked_parts(self.dr)  # the privileged observation's parameter slices, fixed per episode
         self.command = np.zeros((num_envs, 3), np.float32)
         self.heading = np.full(num_envs, np.nan)  # held yaw per env [rad], NaN: none (see reset)
         self.last_action = np.zeros((num_envs, robot.NUM_JOINTS), np.float32)
@@ -109,6 +110,7 @@ class MujocoTwin:
             raise ValueError(f"height maps must be {t.cells} x {t.cells} for this config, got {heights.shape[1:]}")
         self.heights = heights
         self.dr = [randomize.to_numpy(p) for p in dr]
+        self.dr_parts = _stacked_parts(self.dr)
         for m, d, h, p, q in zip(self.models, self.datas, heights, self.dr, np.reshape(qpos, (self.num_envs, -1))):
             m.hfield_data[:] = terrain_lib.to_elevation(h, t.max_height).ravel()
             for name, value in self.fields.randomized(np, p).items():
@@ -222,7 +224,6 @@ class MujocoTwin:
 
     def observe(self) -> dict[str, np.ndarray]:
         """Observations of every env [E, ...]."""
-        dr = {k: np.stack([np.asarray(v, np.float32) for v in vs]) for k, vs in _transpose(self.dr).items()}
         noise = np.stack([r.uniform(-1.0, 1.0, self.obs_size) for r in self.rngs]).astype(np.float32)
         return observations.observe(
             np,
@@ -231,7 +232,7 @@ class MujocoTwin:
             qvel=self.seen["qvel"].astype(np.float32),
             heights=self.heights,
             default_pose=self.default_pose,
-            dr_parts=dr,
+            dr_parts=self.dr_parts,
             last_action=self.last_action,
             command=self.command,
             foot_force=self.seen["foot_force"].astype(np.float32),
@@ -240,7 +241,7 @@ class MujocoTwin:
         )
 
 
-def _transpose(params: list[randomize.DRParams]) -> dict[str, list[np.ndarray]]:
-    """[DRParams] -> {slice name: [value per env]}."""
+def _stacked_parts(params: list[randomize.DRParams]) -> dict[str, np.ndarray]:
+    """[DRParams] -> {slice name: [E, ...] float32}: each env's parameters as the privileged observation holds them."""
     parts = [randomize.privileged_parts(p) for p in params]
-    return {k: [p[k] for p in parts] for k in parts[0]}
+    return {k: np.stack([np.asarray(p[k], np.float32) for p in parts]) for k in parts[0]}
