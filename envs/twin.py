@@ -34,6 +34,17 @@ class TwinStep:
     shank_collisions: np.ndarray  # int
 
 
+def latency_steps(cfg: EnvConfig, latency_s: float) -> int:
+    """A latency [s] in physics steps; ValueError unless it is a whole number of them, at most one control step."""
+    delay = latency_s / cfg.physics.timestep
+    if latency_s < 0 or abs(delay - round(delay)) > 1e-6 or round(delay) > cfg.substeps:
+        raise ValueError(
+            f"latency {latency_s * 1e3:g} ms must be a whole number of {cfg.physics.timestep * 1e3:g} ms physics "
+            f"steps from 0 to the control step's {cfg.ctrl_dt * 1e3:g} ms"
+        )
+    return int(round(delay))
+
+
 class MujocoTwin:
     """`num_envs` envs in C MuJoCo. `reset` takes each episode's terrain, randomization and command explicitly.
 
@@ -44,13 +55,7 @@ class MujocoTwin:
 
     def __init__(self, cfg: EnvConfig, num_envs: int = 1, latency_s: float = 0.0) -> None:
         self.cfg = validate(cfg)
-        delay = latency_s / cfg.physics.timestep
-        if latency_s < 0 or abs(delay - round(delay)) > 1e-6 or round(delay) > cfg.substeps:
-            raise ValueError(
-                f"latency {latency_s * 1e3:g} ms must be a whole number of {cfg.physics.timestep * 1e3:g} ms physics "
-                f"steps from 0 to the control step's {cfg.ctrl_dt * 1e3:g} ms"
-            )
-        self.delay = int(round(delay))  # physics steps
+        self.delay = latency_steps(cfg, latency_s)  # physics steps
         t = cfg.terrain
         base = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
         self.models = [copy.deepcopy(base) for _ in range(num_envs)]

@@ -9,6 +9,7 @@ from typing import Any
 
 from envs.config import EnvConfig
 from envs.terrain import TERRAIN_NAMES, TerrainName
+from envs.twin import latency_steps
 from evaluation import report, terrain_file
 from evaluation.episodes import DEFAULT_COMMANDS, FULL_COMMANDS, CommandName, Episode, Split, suite
 from evaluation.policy import PolicyFactory
@@ -98,13 +99,8 @@ def evaluate(
     `table` is False. Returns the rows (policy x terrain x level), the report paths and one total per policy
     (for report.print_summary)."""
     cfg, episodes = episodes_for(run, cfg)
-    for ms in run.latency_ms:  # (the twin checks it too; here, before any episode runs)
-        steps = ms / 1e3 / cfg.physics.timestep
-        if ms < 0 or abs(steps - round(steps)) > 1e-6 or ms / 1e3 > cfg.ctrl_dt + 1e-9:
-            raise ValueError(
-                f"--latency-ms {ms:g}: must be a whole number of {cfg.physics.timestep * 1e3:g} ms physics steps "
-                f"from 0 to the {cfg.ctrl_dt * 1e3:g} ms control step"
-            )
+    for ms in run.latency_ms:  # before any episode runs (a bad value is a one-line error)
+        latency_steps(cfg, ms / 1e3)
     if run.also_mjx and run.latency_ms != (0.0,):
         raise ValueError("--also-mjx compares the simulators without latency: leave --latency-ms at 0")
     policies = {

@@ -1,5 +1,5 @@
 """Shared fixtures. MJX compiles slowly on CPU, so the env, its jitted functions and a short rollout are built
-once per session and shared by every test that needs them."""
+once per test run (pytest's session scope) and shared by every test that needs them."""
 
 from __future__ import annotations
 
@@ -75,7 +75,7 @@ def rollout(env: envs.Go1Env, batched: dict, keys: jax.Array) -> dict:
 
 # CLI runs in the background --------------------------------------------------------------------------------------
 # Most of the suite's time is XLA compiling MJX programs in the pytest process, on one of CI's two cores at a time.
-# The `train.py` runs that session fixtures need (the smoke teacher, the DAgger smoke run, the demo) are processes of
+# The `train.py` runs that run-wide fixtures need (the smoke teacher, the DAgger smoke run, the demo) are processes of
 # their own: the first test's setup starts those the collected tests use, they compile on the other core while the
 # in-process tests run, and each fixture waits for its run's result.
 Started = tuple[Background, pathlib.Path]  # a BACKGROUND run and its directory
@@ -116,7 +116,7 @@ def background(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[dict[str, Started]]:
     """The BACKGROUND runs whose fixtures the collected tests use, started before the first test; killed at the
-    end of the session if one is still going (the session stopped before a test waited for it)."""
+    end of the test run if one is still going (the run stopped before a test waited for it)."""
     wanted = {name for item in request.session.items for name in getattr(item, "fixturenames", ())}
     runs = {name: start(request, tmp_path_factory) for name, start in BACKGROUND.items() if name in wanted}
     yield runs
