@@ -84,6 +84,12 @@ def identity_seed(ep: Episode, stream: str) -> int:
     return int(np.random.SeedSequence([*ident, STREAMS.index(stream)]).generate_state(1)[0])
 
 
+def selection(full: bool, seeds: int | None, commands: Sequence[str] | None) -> tuple[int, Sequence[str]]:
+    """Seeds and command classes of a suite: those given, else the full or the default suite's."""
+    seeds = seeds if seeds is not None else (5 if full else 2)
+    return seeds, commands if commands is not None else (FULL_COMMANDS if full else DEFAULT_COMMANDS)
+
+
 def suite(
     full: bool = False,
     levels: Sequence[int] = (0, 3, 5, 7, 9),
@@ -93,8 +99,7 @@ def suite(
     split: str = "dev",
 ) -> list[Episode]:
     """The fixed evaluation suite: terrain types x levels x command classes x seeds, of one split."""
-    seeds = seeds if seeds is not None else (5 if full else 2)
-    commands = commands if commands is not None else (FULL_COMMANDS if full else DEFAULT_COMMANDS)
+    seeds, commands = selection(full, seeds, commands)
     return [
         Episode(terrain=TERRAIN_NAMES.index(t), level=lv, seed=s, command=c, split=split)
         for t in terrains

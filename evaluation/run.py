@@ -11,7 +11,7 @@ from envs.config import EnvConfig
 from envs.terrain import TERRAIN_NAMES, TerrainName
 from envs.twin import latency_steps
 from evaluation import report, terrain_file
-from evaluation.episodes import DEFAULT_COMMANDS, FULL_COMMANDS, CommandName, Episode, Split, suite
+from evaluation.episodes import CommandName, Episode, Split, selection, suite
 from evaluation.policy import PolicyFactory
 from evaluation.runner import POLICY_BATCH, run_policies, worker_pool
 from evaluation.stats import aggregate, overall
@@ -78,11 +78,11 @@ def episodes_for(run: EvalRun, cfg: EnvConfig) -> tuple[EnvConfig, list[Episode]
     if max(abs(start[0]), abs(start[1])) >= half:
         raise ValueError(f"--start {start} is outside the walkable map (|x|, |y| < {half:.2f} m)")
     name = f"file:{pathlib.Path(run.terrain_file).name}"
-    commands = run.commands or (FULL_COMMANDS if run.full else DEFAULT_COMMANDS)
+    n_seeds, commands = selection(run.full, seeds, run.commands or None)
     eps = [
         Episode(-1, 0, s, c, split=run.split, start=start, heights=heights, terrain_name=name)
         for c in commands
-        for s in range(seeds or (5 if run.full else 2))
+        for s in range(n_seeds)
     ]
     return user_cfg, eps
 
