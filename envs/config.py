@@ -78,6 +78,11 @@ class RandomizationConfig:
     push_force: float = 40.0
     """Horizontal push force magnitude ~ U(0, f) [N], random direction (40 N for 0.2 s changes the trunk's
     velocity by about 0.6 m/s)."""
+    latency_s: tuple[float, float] = (0.0, 0.0)
+    """Action and observation delay per episode, uniform over the whole physics steps in [lo, hi] [s] (at most
+    one control step): an action reaches the servos this long after its control step starts, and the
+    observation shows the state this long before the step ends (as the CPU twin's latency). Not in the
+    privileged observation; (0, 0) is no delay."""
 
 
 @dataclass(frozen=True)
@@ -225,6 +230,14 @@ def validate(cfg: EnvConfig) -> EnvConfig:
         check_range(getattr(r, name), f"randomization.{name}")
     check(r.friction[0] > 0, "randomization.friction", f"must be > 0 (e.g. (0.4, 1.2)), got {r.friction}")
     check(r.push_interval_s[0] > 0, "randomization.push_interval_s", f"must be > 0, got {r.push_interval_s}")
+    check_range(r.latency_s, "randomization.latency_s")
+    lo, hi = (x / p.timestep for x in r.latency_s)
+    check(
+        min(lo, hi) >= 0 and max(abs(lo - round(lo)), abs(hi - round(hi))) < 1e-6 and hi <= round(ratio) + 1e-6,
+        "randomization.latency_s",
+        f"must be whole multiples of physics.timestep={p.timestep} in [0, ctrl_dt={cfg.ctrl_dt}] (e.g. (0.0, "
+        f"{2 * p.timestep:g})), got {r.latency_s}",
+    )
     unknown = sorted(set(cfg.rewards.scales) - set(REWARD_TERMS))
     check(
         not unknown,

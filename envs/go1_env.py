@@ -64,6 +64,9 @@ class Go1Env:
         self.soft_limits = np.stack([mid - half, mid + half]).astype(np.float32)  # [2, 12]
         self.rewards = rewards.active_terms(cfg.rewards)
         self.obs_sizes = observations.sizes(cfg)
+        lat = cfg.randomization.latency_s
+        # Delay range in physics steps, or None: without latency the step keeps its plain substep loop.
+        self._delays = tuple(int(round(x / cfg.physics.timestep)) for x in lat) if lat[1] > 0 else None
         data0 = mjx.make_data(self.mjx_model, impl="jax")
         ground = self.mj_model.geom(robot.TERRAIN)
         if ground.condim[0] != 3 or np.any(self.mj_model.geom_priority[self.foot_geoms] >= ground.priority[0]):
@@ -181,7 +184,11 @@ class Go1Env:
         )
         qpos = jnp.concatenate([jnp.stack([0.0, 0.0, z0]), quat, jnp.asarray(self.default_pose)])
         cmd = commands_lib.steer(cfg.commands, commands_lib.sample(cfg.commands, k_cmd), yaw)
-        return self._episode(heights, terrain, dr, cmd, qpos, terrain_type, level, k_map, k_push, k_noise)
+        episode = self._episode(heights, terrain, dr, cmd, qpos, terrain_type, level, k_map, k_push, k_noise)
+        if self._delays is not None:
+            lo, hi = self._delays
+            episode[2]["delay"] = jax.random.randint(jax.random.fold_in(k_dr, 1), (), lo, hi + 1)
+        return episode
 
     def _episode(
         self,
@@ -219,6 +226,8 @@ class Go1Env:
             "cmd_speed_sum": jnp.float32(0.0),
             "episode_return": jnp.float32(0.0),
         }
+        if self._delays is not None:
+            info["delay"] = jnp.int32(self._delays[0])  # [physics steps] (a sampled episode draws its own)
         obs = self._observe(k_noise, qpos, qvel, heights, dr, zeros12, cmd.value, zeros4, jnp.zeros(3))
         return qpos, qvel, info, obs
 
@@ -243,12 +252,17 @@ class Go1Env:
         xfrc = state.data.xfrc_applied.at[self.trunk_body, :3].set(push)
         data = state.data.replace(ctrl=target, xfrc_applied=xfrc)
         model = self._model(info)
-        data = jax.lax.fori_loop(0, cfg.substeps, lambda _, d: mjx.step(model, d), data)
+        if self._delays is None:
+            data = jax.lax.fori_loop(0, cfg.substeps, lambda _, d: mjx.step(model, d), data)
+            foot_force = self.foot_forces(data)
+            seen = (data.qpos, data.qvel, foot_force)
+        else:
+            start_force = jnp.where(info["step"] > 0, self.foot_forces(state.data), 0.0)  # (0 after a reset)
+            data, foot_force, seen = self._delayed_substeps(model, state.data, data, start_force, info["delay"])
 
         # MEASURE
         qpos, qvel = data.qpos, data.qvel
         base = observations.base_quantities(jnp, qpos, qvel)
-        foot_force = self.foot_forces(data)
         contact = foot_force > 1.0
         contact_filt = contact | info["last_contact"]
         touchdown = (info["feet_air_time"] > 0.0) & contact_filt
@@ -295,7 +309,7 @@ class Go1Env:
         cmd = jax.tree.map(lambda a, b: jnp.where(resample, a, b), new_cmd, cmd)
         cmd = commands_lib.steer(cfg.commands, cmd, base["yaw"])
 
-        obs = self._observe(k_noise, qpos, qvel, heights, dr, action, cmd.value, foot_force, push)
+        obs = self._observe(k_noise, seen[0], seen[1], heights, dr, action, cmd.value, seen[2], push)
         obs = jax.tree.map(lambda x: jnp.nan_to_num(x, posinf=0.0, neginf=0.0), obs)
         distance = jnp.linalg.norm(qpos[0:2] - info["start_xy"])
         cmd_speed_sum = info["cmd_speed_sum"] + jnp.linalg.norm(cmd.value[:2])
@@ -333,6 +347,7 @@ class Go1Env:
         next_info["terminal_obs"] = obs
         data = data.replace(
             qpos=select(qpos0, qpos),
+            ctrl=select(jnp.asarray(self.default_pose), data.ctrl),  # the servos' targets of a fresh episode
             qvel=select(qvel0, qvel),
             qacc_warmstart=select(jnp.zeros_like(data.qacc_warmstart), data.qacc_warmstart),
             xfrc_applied=select(jnp.zeros_like(data.xfrc_applied), data.xfrc_applied),
@@ -418,6 +433,27 @@ class Go1Env:
         """The env's own model: its terrain map and randomized physical parameters."""
         fields = self.fields.randomized(jnp, info["dr"])
         return self.mjx_model.replace(hfield_data=self._elevation(info), **fields)
+
+    def _delayed_substeps(
+        self, model: mjx.Model, before: mjx.Data, data: mjx.Data, start_force: jax.Array, delay: jax.Array
+    ) -> tuple[mjx.Data, jax.Array, tuple[jax.Array, jax.Array, jax.Array]]:
+        """A control step's substeps with `delay` physics steps of latency (as the twin's `_delayed_step`): the
+        previous targets (`before.ctrl`) act for the first `delay` substeps, the new ones (`data.ctrl`) after,
+        and the observed (qpos, qvel, foot forces) are taken `delay` substeps before the end. Returns the
+        data, its foot forces and the observed triple."""
+        n = self.cfg.substeps
+        new, old = data.ctrl, before.ctrl
+
+        def substep(s: jax.Array, carry: tuple) -> tuple:
+            d, force, seen = carry
+            seen = jax.tree.map(lambda a, b: jnp.where(s == n - delay, a, b), (d.qpos, d.qvel, force), seen)
+            d = mjx.step(model, d.replace(ctrl=jnp.where(s >= delay, new, old)))
+            return d, self.foot_forces(d), seen
+
+        seen0 = (data.qpos, data.qvel, start_force)
+        data, force, seen = jax.lax.fori_loop(0, n, substep, (data, start_force, seen0))
+        seen = jax.tree.map(lambda a, b: jnp.where(delay == 0, a, b), (data.qpos, data.qvel, force), seen)
+        return data.replace(ctrl=new), force, seen
 
     def _push(self, key: jax.Array, info: dict[str, Any]) -> tuple[jax.Array, jax.Array, jax.Array]:
         """Force on the trunk this step (world frame) and the updated push schedule."""

@@ -8,7 +8,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Literal
 
-from common.errors import check
+from common.errors import check, check_range
 from envs.config import EnvConfig
 
 Mode = Literal["dagger", "bc"]
@@ -56,6 +56,10 @@ class DaggerConfig:
     """p of the exponential schedule, or the value of the constant one."""
     student_noise: float = 0.0
     """Std of Gaussian noise added to the student's action when it drives (exploration)."""
+    latency_s: tuple[float, float] = (0.0, 0.0)
+    """Action and observation delay of the rollouts, drawn per episode from the whole physics steps in
+    [lo, hi] [s] (env randomization.latency_s; e.g. 0 0.02): the student learns to walk with a real robot's
+    delays while the teacher labels what it sees. (0, 0) keeps the teacher env's own setting."""
     buffer_frames: int = 20_000_000
     """Capacity of the aggregation buffer in frames (a frame with its labels is ~0.4 KB)."""
     reservoir: bool = True
@@ -150,9 +154,11 @@ def beta(cfg: DaggerConfig, i: int) -> float:
     return cfg.beta_p
 
 
-def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
-    """Raise ConfigError naming the first invalid field; `episode_steps` bounds the history length."""
+def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
+    """Raise ConfigError naming the first invalid field; the teacher's `env`, where given, bounds the history
+    length and sets the latency's grid."""
     d, n = run.dagger, run.network
+    episode_steps = env.episode_steps if env is not None else None
     for name, choices in (("mode", Mode), ("levels", Levels), ("beta_schedule", BetaSchedule)):
         allowed = typing.get_args(choices)  # the CLI checks these; a config built in Python is checked here
         check(getattr(d, name) in allowed, f"dagger.{name}", f"must be one of {allowed}, got {getattr(d, name)!r}")
@@ -195,12 +201,24 @@ def validate(run: StudentRun, episode_steps: int | None = None) -> StudentRun:
         "freezes the head at the teacher's policy MLP, so it needs network.head_from_teacher (drop one of them)",
     )
     check(run.save_buffer_mb >= 0, "save_buffer_mb", f"must be >= 0, got {run.save_buffer_mb}")
+    check_range(d.latency_s, "dagger.latency_s")
+    if env is not None:
+        dt = env.physics.timestep
+        steps = [x / dt for x in d.latency_s]
+        check(
+            min(steps) >= 0 and all(abs(x - round(x)) < 1e-6 for x in steps) and max(steps) <= env.substeps + 1e-6,
+            "dagger.latency_s",
+            f"must be whole multiples of the teacher env's physics.timestep={dt:g} s in [0, ctrl_dt={env.ctrl_dt:g}] "
+            f"(e.g. 0 {2 * dt:g}), got {d.latency_s}",
+        )
     return run
 
 
 def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:
-    """The teacher's env as DAgger rolls it out: its terrain levels set by `d.levels` (nothing else differs,
-    so observations and the teacher's labels are those of training)."""
+    """The teacher's env as DAgger rolls it out: its terrain levels set by `d.levels` and its latency by
+    `d.latency_s` (nothing else differs, so the observations and the teacher's labels are those of training)."""
+    if d.latency_s[1] > 0:
+        env = dataclasses.replace(env, randomization=dataclasses.replace(env.randomization, latency_s=d.latency_s))
     if d.levels == "curriculum":
         return env
     terrain = dataclasses.replace(env.terrain, max_init_level=env.terrain.num_levels - 1)

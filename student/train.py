@@ -149,7 +149,7 @@ def resolve(run: StudentRun) -> tuple[StudentRun, Teacher]:
         teacher = load_teacher(run.teacher)
     except CheckpointError as e:
         raise SystemExit(f"student: --teacher: {e}") from None
-    return validate(run, teacher.run.env.episode_steps), teacher
+    return validate(run, teacher.run.env), teacher
 
 
 def run(cfg: StudentRun) -> dict[str, Any]:

@@ -15,7 +15,7 @@ import pytest
 import envs
 from common.errors import ConfigError
 from envs import observations, randomize, rewards
-from tests.helpers import NUM_ENVS, all_types
+from tests.helpers import NUM_ENVS, all_types, smoke_config
 
 DOCS = pathlib.Path(__file__).parents[2] / "docs"
 
@@ -156,6 +156,8 @@ def test_invalid_config_names_the_field(bad: dict) -> None:
         ("commands", "lin_vel_x", (1.0, -1.0)),
         ("commands", "heading_prob", 1.5),
         ("randomization", "friction", (0.0, 1.0)),
+        ("randomization", "latency_s", (0.0, 0.007)),  # not whole 5 ms physics steps
+        ("randomization", "latency_s", (0.0, 0.025)),  # more than one control step
         ("rewards", "tracking_sigma", 0.0),
         ("noise", "level", -1.0),
         ("curriculum", "promote_distance", 10.0),
@@ -197,3 +199,15 @@ def test_unknown_reward_term_is_an_error() -> None:
     bad = dataclasses.replace(cfg, rewards=dataclasses.replace(cfg.rewards, scales={"trackin_lin_vel": 1.0}))
     with pytest.raises(ConfigError, match="trackin_lin_vel"):
         envs.validate(bad)
+
+
+def test_latency_is_drawn_per_episode_over_its_whole_physics_steps() -> None:
+    import dataclasses
+
+    import jax
+
+    cfg = smoke_config()
+    delayed = dataclasses.replace(cfg, randomization=dataclasses.replace(cfg.randomization, latency_s=(0.0, 0.02)))
+    state = jax.jit(jax.vmap(envs.Go1Env(delayed).reset))(jax.random.split(jax.random.PRNGKey(0), 64))
+    assert set(np.asarray(state.info["delay"]).tolist()) == {0, 1, 2, 3, 4}  # 0..20 ms in 5 ms steps
+    assert "delay" not in jax.eval_shape(envs.Go1Env(cfg).reset, jax.random.PRNGKey(0)).info  # no delay: no entry

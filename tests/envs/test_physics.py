@@ -12,7 +12,7 @@ import pytest
 from mujoco import mjx
 
 import envs
-from envs import randomize, settling, terrain
+from envs import observations, randomize, settling, terrain
 from envs.twin import MujocoTwin
 from tests.helpers import NUM_ENVS, smoke_config
 
@@ -38,16 +38,20 @@ def test_mjx_settles_where_c_mujoco_settles() -> None:
         assert np.linalg.norm(out["qpos"][i, :2] - q[:2]) < 0.02, name
 
 
-def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
-    """Same terrain, randomization, initial state and actions; MJX (float32) vs C MuJoCo (float64).
+@pytest.mark.parametrize("latency_ms", [0, 10])
+def test_mjx_and_cpu_twin_agree_for_the_first_200ms(latency_ms: int) -> None:
+    """Same terrain, randomization, initial state and actions; MJX (float32) vs C MuJoCo (float64), without and
+    with latency (MJX's per-episode delay, here fixed at 10 ms, against the twin's).
 
     The base agrees closely; a joint can diverge by a few centiradians where a foot's contact starts a step
     earlier in one simulator (their height-field colliders differ: MJX's own vs libccd), so joints are held to
-    a median and a bound. Two seeds x four terrain types."""
+    a median and a bound. The observed joint angles agree likewise: with latency both show the state `delay`
+    before the step's end. Two seeds x four terrain types."""
     base = smoke_config()
+    latency = (latency_ms / 1e3, latency_ms / 1e3)
     cfg = dataclasses.replace(
         base,
-        randomization=dataclasses.replace(base.randomization, push_force=0.0),
+        randomization=dataclasses.replace(base.randomization, push_force=0.0, latency_s=latency),
         noise=dataclasses.replace(base.noise, level=0.0),
     )
     env = envs.Go1Env(cfg)
@@ -55,8 +59,9 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
     reset_to = jax.jit(jax.vmap(env.reset_to))
     step = jax.jit(jax.vmap(env.step))
     actions = 0.5 * np.asarray(jax.random.normal(jax.random.PRNGKey(6), (10, NUM_ENVS, env.action_size)))
-    twin = MujocoTwin(cfg, NUM_ENVS)
-    errs, yaw_rate_err = [], []
+    twin = MujocoTwin(cfg, NUM_ENVS, latency_s=latency_ms / 1e3)
+    joints = observations.slice_of(cfg, "proprio", "joint_pos")
+    errs, seen_errs, yaw_rate_err = [], [], []
     for seed in (5, 7):
         state = reset_to(jax.random.split(jax.random.PRNGKey(seed), NUM_ENVS), types, jnp.full(NUM_ENVS, 3, jnp.int32))
         heights = np.asarray(env.terrain_heights(state))
@@ -67,23 +72,27 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms() -> None:
         obs = twin.reset(*reset_args, heading=heading)
         np.testing.assert_allclose(obs["privileged"], np.asarray(state.obs["privileged"]), atol=1e-5)
         s = state
-        mjx_qpos, c_qpos = [], []
+        mjx_qpos, c_qpos, seen = [], [], []
         for k in range(10):
             s = step(s, jnp.asarray(actions[k]))
             mjx_qpos.append(np.asarray(s.data.qpos))
             obs, _ = twin.step(actions[k])
             c_qpos.append(twin.qpos)
+            seen.append(np.abs(obs["proprio"][:, joints] - np.asarray(s.obs["proprio"])[:, joints]))
             # Both steer the yaw-rate command from the pose after the step, the one the policy observes.
             yaw_rate_err.append(np.abs(twin.command[:, 2] - np.asarray(s.info["command"].value[:, 2])))
         assert not np.any(np.asarray(s.done)), "an episode ended during the comparison"
         np.testing.assert_allclose(obs["privileged"][:, :3], np.asarray(s.obs["privileged"])[:, :3], atol=0.02)
         errs.append(np.abs(np.stack(mjx_qpos) - np.stack(c_qpos)))  # [10 steps, envs, nq]
+        seen_errs.append(np.stack(seen))  # [10 steps, envs, 12]
     err = np.concatenate(errs, axis=1)
     assert err[:, :, :3].max() < 1e-2, err[:, :, :3].max(axis=(0, 2))  # base position [m] over 0.2 s
     assert err[:, :, 3:7].max() < 1e-2, err[:, :, 3:7].max(axis=(0, 2))  # orientation (quaternion)
     joints_01 = err[:5, :, 7:].max(axis=(0, 2))  # per env, first 0.1 s [rad]
     assert np.median(joints_01) < 5e-3, joints_01
     assert err[:, :, 7:].max() < 0.1, err[:, :, 7:].max(axis=(0, 2))
+    seen_err = np.concatenate(seen_errs, axis=1)  # observed joint angles [rad]
+    assert np.median(seen_err[:5].max(axis=(0, 2))) < 5e-3 and seen_err.max() < 0.1, seen_err.max(axis=(0, 2))
     # 0.5 x the yaw difference (0.006 measured here): the steering is in step and from the same pose.
     assert np.max(yaw_rate_err) < 0.02, np.max(yaw_rate_err, axis=0)
 

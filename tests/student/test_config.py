@@ -26,6 +26,9 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
     assert not uniform.curriculum.enabled
     assert observations.layout(uniform) == observations.layout(cfg)  # the teacher's inputs are unchanged
     assert rollout_env_config(cfg, DaggerConfig(levels="curriculum")) == cfg
+    delayed = rollout_env_config(cfg, DaggerConfig(latency_s=(0.0, 0.02)))
+    assert delayed.randomization.latency_s == (0.0, 0.02)
+    assert observations.layout(delayed) == observations.layout(cfg)  # the delay is not observed
 
 
 @pytest.mark.parametrize(
@@ -34,6 +37,7 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
         ({"beta_p": 1.5}, "dagger.beta_p"),
         ({"mode": "x"}, "dagger.mode"),
         ({"levels": "hard"}, "dagger.levels"),
+        ({"latency_s": (0.02, 0.0)}, "dagger.latency_s"),
     ],
 )
 def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
@@ -44,4 +48,7 @@ def test_invalid_student_config_names_the_field(change: dict, field: str) -> Non
         validate(dataclasses.replace(StudentRun(), num_envs=0))
     long = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(history_len=2000))
     with pytest.raises(ConfigError, match="history_len"):
-        validate(long, episode_steps=1000)
+        validate(long, smoke_config())
+    off_grid = dataclasses.replace(StudentRun(), dagger=DaggerConfig(latency_s=(0.0, 0.007)))
+    with pytest.raises(ConfigError, match=r"dagger\.latency_s.*physics\.timestep"):
+        validate(off_grid, smoke_config())
