@@ -84,6 +84,10 @@ class TeacherRun:
     """Where checkpoints, logs and the metrics CSV go."""
     resume: bool = False
     """Continue from run_dir's latest checkpoint (same config required)."""
+    init_from: str = ""
+    """Start from this teacher checkpoint's weights and observation statistics instead of random ones
+    (fine-tuning, e.g. on another command mix or with latency); the optimizer, envs and step count start
+    fresh. Its network and observation layout must match this run's."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many updates (and at the end)."""
     log_every: int = 5

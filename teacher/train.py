@@ -16,9 +16,10 @@ import jax
 import envs
 from common import checkpoint as io
 from common import configio
+from common.errors import CheckpointError
 from common.metrics import MetricsLog
-from envs import curriculum
-from teacher import checkpoint
+from envs import curriculum, observations
+from teacher import checkpoint, networks
 from teacher.config import TeacherRun, smoke, validate
 from teacher.ppo import TrainState, make_train
 
@@ -30,6 +31,26 @@ RESUMABLE_CHANGES = ("resume", "max_minutes", "total_steps", "run_dir", "log_eve
 def resolve(run: TeacherRun) -> TeacherRun:
     """Apply the --smoke preset and validate."""
     return validate(smoke(run) if run.smoke else run)
+
+
+def initial_params(cfg: TeacherRun) -> networks.TeacherParams:
+    """The params of the checkpoint `cfg.init_from`, checked against this run's network and layout."""
+    src = pathlib.Path(cfg.init_from)
+    try:
+        saved, layout = checkpoint.read_config(src)
+        if saved.network != cfg.network:
+            raise CheckpointError(
+                f"{src} has network {', '.join(configio.differences(saved.network, cfg.network))} unlike this run's "
+                "(pass the same --network flags it was trained with)"
+            )
+        if layout != observations.layout_record(cfg.env):
+            raise CheckpointError(
+                f"{src} observes {layout['privileged']}, this run's env {observations.layout(cfg.env)['privileged']}"
+                " (the env's observation settings must match the checkpoint's)"
+            )
+        return jax.device_put(checkpoint.read_params(src, cfg))
+    except CheckpointError as e:
+        raise SystemExit(f"teacher: --init-from: {e}") from None
 
 
 def _resume_template(ts: TrainState, env_state: envs.State, env: envs.Go1Env) -> dict[str, Any]:
@@ -51,6 +72,8 @@ def run(cfg: TeacherRun) -> pathlib.Path:
     key, k_init = jax.random.split(key)
     t_start = time.perf_counter()
     ts, env_state = init_jit(k_init)
+    if cfg.init_from and not cfg.resume:
+        ts = ts.replace(params=initial_params(cfg))
     start_updates, wall_offset = 0, 0.0
     if cfg.resume:
         ckpt = io.latest(run_dir)

@@ -186,3 +186,22 @@ def test_checkpoints_are_written_in_format_2_and_format_1_configs_upgrade(tmp_pa
     del old["num_envs"]
     (path / "config.json").write_text(json.dumps({**config, "format_version": 1, "run": old}))
     assert checkpoint.read_config(path)[0] == run
+
+
+def test_init_from_takes_a_checkpoints_params_and_names_a_mismatch(dummy_teacher: pathlib.Path) -> None:
+    """`--init-from` (fine-tuning) starts from a checkpoint's weights and statistics; another network or
+    observation layout is a one-line error naming what differs."""
+    from teacher.train import initial_params
+
+    saved, _ = checkpoint.read_config(dummy_teacher)
+    run = dataclasses.replace(saved, init_from=str(dummy_teacher))
+    got, want = initial_params(run), checkpoint.load_teacher(dummy_teacher).params
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b)), got, want))
+    wider = dataclasses.replace(run, network=dataclasses.replace(run.network, latent_size=16))
+    with pytest.raises(SystemExit, match=r"--init-from: .*network latent_size"):
+        initial_params(wider)
+    no_scan = dataclasses.replace(run, env=dataclasses.replace(run.env, height_scan_y=(-0.5, 0.5, 5)))
+    with pytest.raises(SystemExit, match="--init-from: .*observes"):
+        initial_params(no_scan)
+    with pytest.raises(SystemExit, match="--init-from: "):
+        initial_params(dataclasses.replace(run, init_from=str(dummy_teacher.parent / "missing")))
