@@ -1,4 +1,5 @@
-"""Evaluation policies from checkpoint paths, whatever their kind (teacher, DAgger student, BC student)."""
+"""Evaluation policies from checkpoint paths, whatever their kind (teacher, DAgger student, BC student, or a
+student trained by a peer: rsl_rl's Distillation, brax's bc)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from common import configio
 from common.errors import CheckpointError
 from envs import observations
 from evaluation.policy import zero_policy
+from peers import students as peer_students
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 
@@ -28,7 +30,11 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
         config = pathlib.Path(path) / "config.json"
         try:
             kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
-            if kind in student_ckpt.KINDS:
+            if kind in peer_students.KINDS:  # a student trained by rsl_rl or brax on this env
+                _, _, peer_teacher_run, layout = peer_students.read_config(path)
+                run_env, policy_cls = peer_teacher_run.env, peer_students.POLICIES[kind]
+                policy_cls(path)  # loads its weights now: a bad file is an error here, not in a worker
+            elif kind in student_ckpt.KINDS:
                 loaded = student_ckpt.load_student(path)  # reads every file now: errors here, not in a worker
                 run_env, layout, policy_cls = loaded.teacher_run.env, loaded.layout, student_ckpt.StudentEvalPolicy
             else:

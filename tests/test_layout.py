@@ -1,8 +1,8 @@
 """The dependency rule of README.md's layout, read from the imports of every module (lazy ones included):
 
     common  <-  envs  <-  evaluation
-                envs  <-  teacher  <-  student
-    {evaluation, teacher, student}  <-  pipeline  <-  train.py
+                envs  <-  teacher  <-  {student, peers}
+    {evaluation, teacher, student, peers}  <-  pipeline  <-  train.py
 
 and no module imports, directly or through others, a module that imports it back.
 """
@@ -21,8 +21,9 @@ ALLOWED = {  # package -> the project packages it may import
     "evaluation": {"common", "envs"},
     "teacher": {"common", "envs"},
     "student": {"common", "envs", "teacher"},
-    "pipeline": {"common", "envs", "evaluation", "teacher", "student"},
-    "train": {"common", "envs", "evaluation", "teacher", "student", "pipeline"},
+    "peers": {"common", "envs", "teacher"},
+    "pipeline": {"common", "envs", "evaluation", "teacher", "student", "peers"},
+    "train": {"common", "envs", "evaluation", "teacher", "student", "peers", "pipeline"},
 }
 
 

@@ -1,0 +1,68 @@
+"""rsl_rl runner configs (plain dicts, rsl_rl >= 6) for this env: PPO with legged_gym's rough-terrain settings, and
+Distillation from the project's teacher into rsl_rl's MLP or recurrent student at its published defaults (Isaac
+Lab's ANYmal-D distillation config: 120 steps per env, 2 epochs, lr 1e-3, gradient length 15, student std 0.1)."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from peers import rsl_teacher
+from teacher.checkpoint import Teacher
+
+Student = Literal["mlp", "rnn"]
+
+
+def ppo(num_steps_per_env: int = 24) -> dict[str, Any]:
+    """A privileged PPO teacher: legged_gym's rough-terrain runner (actor and critic [512, 256, 128] ELU, init std 1,
+    5 epochs x 4 minibatches, lr 1e-3 adaptive to KL 0.01, clip 0.2, entropy 0.01, gamma 0.99, lambda 0.95)."""
+    mlp = {"class_name": "MLPModel", "hidden_dims": [512, 256, 128], "activation": "elu"}
+    return {
+        "num_steps_per_env": num_steps_per_env,
+        "save_interval": 50,
+        "obs_groups": {"actor": ["privileged"], "critic": ["critic"]},
+        "actor": {**mlp, "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0}},
+        "critic": dict(mlp),
+        "algorithm": {
+            "class_name": "PPO",
+            "num_learning_epochs": 5,
+            "num_mini_batches": 4,
+            "clip_param": 0.2,
+            "gamma": 0.99,
+            "lam": 0.95,
+            "value_loss_coef": 1.0,
+            "entropy_coef": 0.01,
+            "learning_rate": 1e-3,
+            "max_grad_norm": 1.0,
+            "use_clipped_value_loss": True,
+            "schedule": "adaptive",
+            "desired_kl": 0.01,
+        },
+        "logger": "tensorboard",
+    }
+
+
+def distillation(teacher: Teacher, student: Student = "mlp", num_steps_per_env: int = 120) -> dict[str, Any]:
+    """rsl_rl's Distillation of `teacher` (the project's, as peers.rsl_teacher.TeacherModel) into a blind student
+    on the "policy" group (proprioception only; the recurrent student carries its own memory)."""
+    model: dict[str, Any] = {
+        "class_name": "MLPModel" if student == "mlp" else "RNNModel",
+        "hidden_dims": [128, 128, 128],
+        "activation": "elu",
+        "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.1},
+    }
+    if student == "rnn":
+        model.update(rnn_type="lstm", rnn_hidden_dim=256, rnn_num_layers=1)
+    return {
+        "num_steps_per_env": num_steps_per_env,
+        "save_interval": 50,
+        "obs_groups": {"student": ["policy"], "teacher": ["privileged"]},
+        "student": model,
+        "teacher": rsl_teacher.model_config(teacher),
+        "algorithm": {
+            "class_name": "Distillation",
+            "num_learning_epochs": 2,
+            "learning_rate": 1e-3,
+            "gradient_length": 15,
+        },
+        "logger": "tensorboard",
+    }

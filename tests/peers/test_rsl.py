@@ -1,0 +1,138 @@
+"""rsl_rl on the project's env and teacher: the torch teacher gives the flax teacher's actions, and rsl_rl's own
+OnPolicyRunner (PPO) and DistillationRunner train on the env through the VecEnv adapter."""
+
+from __future__ import annotations
+
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import torch
+
+from envs import observations, randomize
+from envs.twin import MujocoTwin
+from peers import rsl_teacher
+from teacher.checkpoint import load_teacher
+
+SHIPPED_TEACHER = pathlib.Path(__file__).parents[2] / "checkpoints" / "teacher"
+
+
+def recorded_observations(teacher, steps: int = 60, num_envs: int = 4) -> np.ndarray:
+    """Privileged observations of the teacher walking on flat ground in the C MuJoCo twin [steps * envs, obs]."""
+    cfg = teacher.run.env
+    twin = MujocoTwin(cfg, num_envs)
+    t = cfg.terrain
+    nominal = jax.tree.map(np.asarray, randomize.nominal())
+    home = np.asarray(twin.models[0].key("home").qpos, np.float64)
+    command = np.tile([0.6, 0.0, 0.3], (num_envs, 1))
+    flat = np.zeros((num_envs, t.cells, t.cells))
+    obs = twin.reset(flat, [nominal] * num_envs, np.tile(home, (num_envs, 1)), command)
+    recorded = []
+    for _ in range(steps):
+        recorded.append(obs["privileged"])
+        obs, _ = twin.step(np.asarray(teacher.policy(jnp.asarray(obs["privileged"]))))
+    return np.concatenate(recorded)
+
+
+def test_the_torch_teacher_gives_the_flax_teachers_actions() -> None:
+    """The shipped teacher converted to rsl_rl's model interface: same actions on recorded observations (1e-5),
+    and on observations far outside the statistics (the +-5 std clip)."""
+    teacher = load_teacher(SHIPPED_TEACHER)
+    obs = recorded_observations(teacher)
+    wild = np.random.default_rng(0).normal(0.0, 20.0, obs[:64].shape).astype(np.float32)
+    inputs = np.concatenate([obs, wild]).astype(np.float32)
+    group = {"privileged": torch.zeros(1, inputs.shape[1])}
+    cfg = {k: v for k, v in rsl_teacher.model_config(teacher).items() if k != "class_name"}
+    model = rsl_teacher.TeacherModel(group, {"teacher": ["privileged"]}, "teacher", 12, **cfg)
+    model.load_state_dict(rsl_teacher.state_dict(teacher))
+    with torch.no_grad():
+        got = model.act(torch.as_tensor(inputs)).numpy()
+    want = np.asarray(teacher.policy(jnp.asarray(inputs)))
+    assert np.abs(want).max() > 0.5  # real actions, not a network that outputs ~0
+    np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
+
+
+@pytest.fixture(scope="module")
+def vec_env():
+    from peers.rsl_env import RslVecEnv
+    from tests.helpers import smoke_config
+
+    return RslVecEnv(smoke_config(), 8, seed=3)
+
+
+def _flat(module: torch.nn.Module) -> torch.Tensor:
+    return torch.cat([p.detach().flatten().clone() for p in module.parameters()])
+
+
+@pytest.mark.slow
+def test_the_adapter_steps_without_resetting_and_reports_time_outs(vec_env) -> None:
+    first, again = vec_env.get_observations(), vec_env.get_observations()
+    assert set(first.keys()) == {"policy", "privileged", "critic"} and first.batch_size == torch.Size([8])
+    assert torch.equal(first["policy"], again["policy"])  # asking for observations changes nothing
+    # "policy" is the noisy proprioception, "privileged" starts with the same slices noise-free.
+    noise = (first["policy"] - first["privileged"][:, : first["policy"].shape[1]]).abs().numpy()
+    assert np.all(noise <= observations.noise_scales(vec_env.env.cfg) + 1e-6) and noise.max() > 0
+    assert torch.equal(first["critic"], first["privileged"])
+    steps = torch.tensor([5, 0, 7, 3, 1, 9, 2, 4], dtype=torch.int32)
+    vec_env.episode_length_buf = steps  # as rsl_rl's init_at_random_ep_len does
+    obs, reward, done, extras = vec_env.step(torch.zeros(8, 12))
+    assert torch.equal(vec_env.episode_length_buf, torch.where(done > 0, 0, steps + 1))
+    assert reward.shape == done.shape == extras["time_outs"].shape == (8,) and extras["time_outs"].dtype == torch.bool
+    assert torch.all(~extras["time_outs"] | (done > 0))  # a time-out ends an episode
+    assert extras["final_obs"]["privileged"].shape == obs["privileged"].shape
+    vec_env.episode_length_buf = torch.full((8,), vec_env.max_episode_length - 1, dtype=torch.int32)
+    obs, _, done, extras = vec_env.step(torch.zeros(8, 12))
+    assert torch.all(done > 0) and torch.all(extras["time_outs"] | (extras["log"]["/episode/fell"] > 0))
+    assert torch.all(vec_env.episode_length_buf == 0)  # every env reset itself, each to a fresh episode
+
+
+@pytest.mark.slow
+def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pathlib.Path, tmp_path) -> None:
+    """rsl_rl's own runners, unchanged: one PPO iteration, then one Distillation iteration from the project's
+    teacher (converted to an rsl_rl checkpoint and loaded the way rsl_rl loads an RL run's policy)."""
+    from rsl_rl.runners import DistillationRunner, OnPolicyRunner
+
+    from peers import rsl_runs
+
+    ppo = OnPolicyRunner(vec_env, rsl_runs.ppo(num_steps_per_env=8), log_dir=None, device="cpu")
+    before = _flat(ppo.alg.actor)
+    ppo.learn(1)
+    assert not torch.equal(before, _flat(ppo.alg.actor))
+
+    teacher = load_teacher(dummy_teacher)
+    cfg = rsl_runs.distillation(teacher, "rnn", num_steps_per_env=15)
+    runner = DistillationRunner(vec_env, cfg, log_dir=None, device="cpu")
+    runner.load(str(rsl_teacher.convert(dummy_teacher, tmp_path / "teacher.pt")))
+    student, teacher_weights = _flat(runner.alg.student), _flat(runner.alg.teacher)
+    losses = []
+    runner.iteration_callbacks.append(lambda r, it, loss, stats: losses.append(loss["behavior"]))
+    runner.learn(2)
+    assert len(losses) == 2 and all(np.isfinite(losses))
+    assert not torch.equal(student, _flat(runner.alg.student))
+    assert torch.equal(teacher_weights, _flat(runner.alg.teacher))  # the teacher only labels
+    obs = vec_env.get_observations()
+    with torch.no_grad():
+        labels = runner.alg.teacher(obs).numpy()
+    np.testing.assert_allclose(labels, np.asarray(teacher.policy(jnp.asarray(obs["privileged"].numpy()))), atol=1e-5)
+
+    # The distilled student as a checkpoint the CPU suite scores: the same actions as rsl_rl's model, then a run.
+    from peers.students import RslStudentPolicy, save_rsl_student
+    from tests.helpers import train_main
+
+    path = save_rsl_student(tmp_path / "rsl_student", cfg["student"], runner.alg.get_policy(), teacher.run)
+    model = runner.alg.get_policy()
+    model.reset()
+    with torch.no_grad():
+        want = model(obs).numpy()
+    arrays = {k: obs[k].numpy() for k in ("policy", "privileged")}
+    got = RslStudentPolicy(path)({"proprio": arrays["policy"], "privileged": arrays["privileged"]}, np.ones(8, bool))
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    out = train_main("eval", "--policy", str(path), "--levels", "0", "--seeds", "1", "--terrains", "flat",
+                     "--workers", "1", "--out-dir", str(tmp_path / "eval"))  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "rsl_student" in out.stdout and (tmp_path / "eval" / "suite.json").is_file()
+    (path / "student.pt").write_bytes(b"not a torch file")
+    out = train_main("eval", "--policy", str(path))
+    assert out.returncode == 1 and "student.pt" in out.stderr and "Traceback" not in out.stderr, out.stderr
