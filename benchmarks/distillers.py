@@ -1,0 +1,148 @@
+"""Distillers side by side from one teacher at one env-step budget, same process and card: rsl_rl's Distillation
+(MLP and LSTM students, Isaac Lab's defaults), brax's agents/bc (its MLP student, its defaults) and this project's
+DAgger and BC modes (the shipped recipe). Every rollout env is the teacher's env with DAgger's uniform levels, the
+student sees proprioception only. Each student lands in OUT_DIR/<system>/ as a checkpoint `train.py eval` scores;
+OUT_DIR/distillers.json gets env steps, wall-clock (compiling included) and samples/s per system.
+
+Usage (GPU): python3 benchmarks/distillers.py --teacher checkpoints/teacher --out-dir runs/distillers
+    then: python train.py eval --policy runs/distillers/* --full --split test
+CPU check:   python benchmarks/distillers.py --teacher checkpoints/teacher --num-envs 16 --budget 6000 --tiny
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import functools
+import json
+import math
+import pathlib
+import sys
+import time
+
+sys.path[:0] = [str(pathlib.Path(__file__).parents[1])]  # the repo root (no install needed)
+
+SYSTEMS = ("rsl_mlp", "rsl_rnn", "brax_bc", "ours_dagger", "ours_bc")
+
+
+def rollout_env(teacher):
+    from student.config import DaggerConfig, rollout_env_config
+
+    return rollout_env_config(teacher.run.env, DaggerConfig())
+
+
+def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path) -> dict:
+    from rsl_rl.runners import DistillationRunner
+
+    from peers import rsl_runs, rsl_teacher
+    from peers.rsl_env import RslVecEnv
+    from peers.students import save_rsl_student
+
+    steps_per_env = 15 if args.tiny else 120
+    iterations = max(1, args.budget // (args.num_envs * steps_per_env))
+    t0 = time.perf_counter()
+    env = RslVecEnv(rollout_env(teacher), args.num_envs, seed=args.seed)
+    cfg = rsl_runs.distillation(teacher, kind, num_steps_per_env=steps_per_env)
+    device = "cuda:0" if env.device.startswith("cuda") else "cpu"
+    runner = DistillationRunner(env, cfg, log_dir=str(out / "log"), device=device)
+    runner.load(str(rsl_teacher.convert(teacher_dir, out / "log" / "teacher.pt")))
+    runner.learn(iterations, init_at_random_ep_len=True)
+    wall = time.perf_counter() - t0
+    save_rsl_student(out / f"rsl_{kind}", cfg["student"], runner.alg.get_policy(), teacher.run)
+    return {"env_steps": iterations * args.num_envs * steps_per_env, "wall_s": wall, "iterations": iterations}
+
+
+def run_brax_bc(teacher, args, out: pathlib.Path) -> dict:
+    import jax
+    from brax.training.agents.bc import networks as bc_networks
+    from brax.training.agents.bc import train as bc
+
+    import envs
+    from peers.brax_env import brax_shim, teacher_inference_fn, wrap_for_brax_training
+    from peers.students import save_brax_student
+
+    brax_shim()
+    demo_length = 16 if args.tiny else 100
+    steps = max(1, args.budget // (args.num_envs * demo_length))
+    network = {"hidden_layer_sizes": [32] * 4, "obs_key": "proprio", "tanh_squash": False}  # bc's default MLP
+    t0 = time.perf_counter()
+    env = envs.Go1Env(rollout_env(teacher))
+    factory = functools.partial(
+        bc_networks.make_bc_networks,
+        policy_obs_key="proprio",
+        policy_hidden_layer_sizes=tuple(network["hidden_layer_sizes"]),
+    )
+    _, params, _ = bc.train(
+        demo_length=demo_length,
+        teacher_inference_fn=teacher_inference_fn(teacher),
+        env=wrap_for_brax_training(env),
+        num_envs=args.num_envs,
+        epochs=2 if args.tiny else 50,
+        batch_size=16 if args.tiny else 256,
+        dagger_steps=steps,
+        tanh_squash=False,
+        scramble_time=env.cfg.episode_steps,
+        network_factory=factory,
+        seed=args.seed,
+    )
+    jax.block_until_ready(params)
+    wall = time.perf_counter() - t0
+    save_brax_student(out / "brax_bc", network, params, teacher.run)
+    return {"env_steps": steps * args.num_envs * demo_length, "wall_s": wall, "iterations": steps}
+
+
+def run_ours(mode: str, teacher_dir: str, args, out: pathlib.Path) -> dict:
+    import shutil
+
+    from student import train as student_train
+    from student.config import DaggerConfig, StudentRun
+
+    rollout = 16 if args.tiny else 100
+    iterations = max(2, args.budget // (args.num_envs * rollout))
+    d = DaggerConfig(mode=mode, iterations=iterations, rollout_length=rollout)
+    if args.tiny:
+        d = dataclasses.replace(d, eval_envs=4, eval_steps=16, minibatch_size=64, buffer_frames=20_000)
+    run_dir = out / "log" / f"ours_{mode}"
+    cfg = StudentRun(teacher=teacher_dir, num_envs=args.num_envs, dagger=d, run_dir=str(run_dir), seed=args.seed)
+    t0 = time.perf_counter()
+    summary = student_train.run(cfg)
+    wall = time.perf_counter() - t0
+    best = run_dir / ("best" if (run_dir / "best").is_dir() else "final")
+    shutil.copytree(best, out / f"ours_{mode}", dirs_exist_ok=True)
+    return {"env_steps": float(summary["env_steps"]), "wall_s": wall, "iterations": iterations}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--teacher", required=True)
+    parser.add_argument("--out-dir", default="runs/distillers")
+    parser.add_argument("--systems", nargs="+", choices=SYSTEMS, default=list(SYSTEMS))
+    parser.add_argument("--budget", type=int, default=6_144_000, help="env steps per system (ours: 6.1M)")
+    parser.add_argument("--num-envs", type=int, default=4096)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--tiny", action="store_true", help="short rollouts and fits: a CPU check of the script")
+    args = parser.parse_args()
+
+    from teacher.checkpoint import load_teacher
+
+    teacher = load_teacher(args.teacher)
+    out = pathlib.Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results_path = out / "distillers.json"
+    results = json.loads(results_path.read_text()) if results_path.is_file() else {}
+    for system in args.systems:
+        print(f"=== {system}", flush=True)
+        if system.startswith("rsl_"):
+            row = run_rsl(system.removeprefix("rsl_"), args.teacher, teacher, args, out)
+        elif system == "brax_bc":
+            row = run_brax_bc(teacher, args, out)
+        else:
+            row = run_ours(system.removeprefix("ours_"), args.teacher, args, out)
+        row["samples_per_s"] = row["env_steps"] / row["wall_s"] if row["wall_s"] > 0 else math.nan
+        results[system] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed}
+        results_path.write_text(json.dumps(results, indent=1))  # after every system: a cut-off call keeps the rest
+        print(json.dumps({system: results[system]}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
