@@ -5,6 +5,7 @@
     python train.py student --teacher PATH ...   DAgger student (--dagger.mode bc: behaviour cloning)
     python train.py eval --policy PATH [PATH ...]   CPU evaluation suite over terrain types (C MuJoCo)
     python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)
+    python train.py export --policy PATH --out FILE.onnx|FILE.npz   a policy for a robot computer, with its contract
 
 Every subcommand takes `--help`. Configs are frozen dataclasses parsed by tyro; unknown flags are errors.
 """
@@ -50,6 +51,18 @@ class Bench:
     """Also time MuJoCo Playground's Go1JoystickRoughTerrain (needs the `playground` package)."""
 
 
+@dataclass(frozen=True)
+class Export:
+    """A teacher, student or BC checkpoint as ONNX (or .npz weights for NumPy), its deploy contract inside and in
+    FILE.contract.json beside it; `train.py eval --policy FILE` scores the file through onnxruntime (or NumPy)."""
+
+    policy: str
+    """Checkpoint directory to export."""
+    out: str
+    """Output file: .onnx (onnxruntime, any ONNX runtime) or .npz (weights for evaluation/exported.py's NumPy
+    forward pass)."""
+
+
 def demo(cfg: Demo) -> None:
     """Run the demo (pipeline/demo.py); without a shipped teacher it tours the environment instead."""
     from pipeline.demo import run
@@ -72,7 +85,14 @@ def subcommands() -> dict[str, type]:
     from student.config import StudentRun
     from teacher.config import TeacherRun
 
-    return {"demo": Demo, "teacher": TeacherRun, "student": StudentRun, "eval": EvalRun, "bench": Bench}
+    return {
+        "demo": Demo,
+        "teacher": TeacherRun,
+        "student": StudentRun,
+        "eval": EvalRun,
+        "bench": Bench,
+        "export": Export,
+    }
 
 
 def parse(argv: list[str]) -> object:
@@ -104,6 +124,8 @@ def compiles_mjx(cfg: object) -> bool:
     slower (benchmarks/RESULTS.md), so `eval` without --also-mjx keeps XLA's default."""
     from evaluation.run import EvalRun
 
+    if isinstance(cfg, Export):
+        return False
     return not isinstance(cfg, EvalRun) or cfg.also_mjx
 
 
@@ -136,6 +158,11 @@ def dispatch(cfg: object) -> None:
             raise SystemExit(f"eval: {e}") from None
         print("\n".join(f"wrote {k}: {v}" for k, v in paths.items() if v) + "\n")
         report.print_summary(totals)
+    elif isinstance(cfg, Export):
+        from pipeline.export import export
+
+        out = export(cfg.policy, cfg.out)
+        print(f"wrote {out} and {out.name}.contract.json (evaluate it: python train.py eval --policy {out})")
     else:
         bench(cfg)
 

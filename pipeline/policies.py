@@ -9,12 +9,26 @@ import pathlib
 
 import envs
 from common import configio
-from common.errors import CheckpointError
+from common.errors import CheckpointError, ConfigError
 from envs import observations
+from envs.config import EnvConfig
+from evaluation import exported
 from evaluation.policy import zero_policy
 from peers import students as peer_students
 from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
+
+
+def exported_env(path: str) -> tuple[EnvConfig, observations.Layout]:
+    """The env an exported policy was trained in (its contract's env_config, else the default env) and the
+    observation layout its contract declares."""
+    contract = exported.read_contract(path)
+    try:
+        env = configio.from_dict(EnvConfig, contract["env_config"], "env_config") if "env_config" in contract else None
+    except (ConfigError, TypeError) as e:
+        raise CheckpointError(f"{path}: its contract's env_config is unreadable ({e})") from e
+    layout = {k: [(s["name"], int(s["size"])) for s in v] for k, v in contract["observation"].items()}
+    return env or envs.rough(), layout
 
 
 def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
@@ -30,7 +44,11 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
         config = pathlib.Path(path) / "config.json"
         try:
             kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
-            if kind in peer_students.KINDS:  # a student trained by rsl_rl or brax on this env
+            if pathlib.Path(path).suffix in (".onnx", ".npz"):  # an exported policy, run as a robot would run it
+                run_env, layout = exported_env(path)
+                policy_cls = exported.ExportedPolicy
+                policy_cls(path)  # opens the model now: a bad file is an error here, not in a worker
+            elif kind in peer_students.KINDS:  # a student trained by rsl_rl or brax on this env
                 _, _, peer_teacher_run, layout = peer_students.read_config(path)
                 run_env, policy_cls = peer_teacher_run.env, peer_students.POLICIES[kind]
                 policy_cls(path)  # loads its weights now: a bad file is an error here, not in a worker

@@ -1,5 +1,6 @@
 """Helpers of the test suite: the CLI as a user runs it (in a subprocess or in-process), the smoke env config,
-the DAgger configuration the tests share, and a counter of compiled JAX programs. Fixtures live in conftest.py."""
+the DAgger configuration the tests share, a counter of compiled JAX programs, observations recorded in the C twin.
+Fixtures live in conftest.py."""
 
 from __future__ import annotations
 
@@ -8,10 +9,12 @@ import os
 import pathlib
 import subprocess
 import sys
+from typing import Any
 
 import jax
 import jax.monitoring
 import jax.numpy as jnp
+import numpy as np
 
 import envs
 from student.config import StudentRun
@@ -127,3 +130,25 @@ def distill_run(
 
     d = DaggerConfig(**{**DISTILL, "iterations": iterations})
     return StudentRun(teacher=str(teacher), dagger=d, smoke=True, run_dir=str(run_dir), resume=resume)
+
+
+def twin_observations(teacher: Any, steps: int = 60, num_envs: int = 4) -> dict[str, np.ndarray]:
+    """Observations of `teacher` walking (0.6 m/s, turning at 0.3 rad/s) on flat ground in the C MuJoCo twin,
+    nominal robot, noise as in training: {"proprio": [steps, envs, p], "privileged": [steps, envs, q]}."""
+    from envs import randomize
+    from envs.twin import MujocoTwin
+
+    cfg = teacher.run.env
+    twin = MujocoTwin(cfg, num_envs)
+    t = cfg.terrain
+    nominal = jax.tree.map(np.asarray, randomize.nominal())
+    home = np.asarray(twin.models[0].key("home").qpos, np.float64)
+    command = np.tile([0.6, 0.0, 0.3], (num_envs, 1))
+    flat = np.zeros((num_envs, t.cells, t.cells))
+    obs = twin.reset(flat, [nominal] * num_envs, np.tile(home, (num_envs, 1)), command)
+    recorded: dict[str, list[np.ndarray]] = {"proprio": [], "privileged": []}
+    for _ in range(steps):
+        for k in recorded:
+            recorded[k].append(obs[k])
+        obs, _ = twin.step(np.asarray(teacher.policy(jnp.asarray(obs["privileged"]))))
+    return {k: np.stack(v) for k, v in recorded.items()}

@@ -5,42 +5,24 @@ from __future__ import annotations
 
 import pathlib
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 import torch
 
-from envs import observations, randomize
-from envs.twin import MujocoTwin
+from envs import observations
 from peers import rsl_teacher
 from teacher.checkpoint import load_teacher
+from tests.helpers import twin_observations
 
 SHIPPED_TEACHER = pathlib.Path(__file__).parents[2] / "checkpoints" / "teacher"
-
-
-def recorded_observations(teacher, steps: int = 60, num_envs: int = 4) -> np.ndarray:
-    """Privileged observations of the teacher walking on flat ground in the C MuJoCo twin [steps * envs, obs]."""
-    cfg = teacher.run.env
-    twin = MujocoTwin(cfg, num_envs)
-    t = cfg.terrain
-    nominal = jax.tree.map(np.asarray, randomize.nominal())
-    home = np.asarray(twin.models[0].key("home").qpos, np.float64)
-    command = np.tile([0.6, 0.0, 0.3], (num_envs, 1))
-    flat = np.zeros((num_envs, t.cells, t.cells))
-    obs = twin.reset(flat, [nominal] * num_envs, np.tile(home, (num_envs, 1)), command)
-    recorded = []
-    for _ in range(steps):
-        recorded.append(obs["privileged"])
-        obs, _ = twin.step(np.asarray(teacher.policy(jnp.asarray(obs["privileged"]))))
-    return np.concatenate(recorded)
 
 
 def test_the_torch_teacher_gives_the_flax_teachers_actions() -> None:
     """The shipped teacher converted to rsl_rl's model interface: same actions on recorded observations (1e-5),
     and on observations far outside the statistics (the +-5 std clip)."""
     teacher = load_teacher(SHIPPED_TEACHER)
-    obs = recorded_observations(teacher)
+    obs = twin_observations(teacher)["privileged"].reshape(-1, 266)
     wild = np.random.default_rng(0).normal(0.0, 20.0, obs[:64].shape).astype(np.float32)
     inputs = np.concatenate([obs, wild]).astype(np.float32)
     group = {"privileged": torch.zeros(1, inputs.shape[1])}

@@ -1,0 +1,97 @@
+"""`train.py export`: ONNX and .npz files of every checkpoint kind give the JAX policy's actions on observations
+recorded in the C twin (1e-5), carry their deploy contract, and are scored by `train.py eval` through
+onnxruntime / NumPy; a bad file is a one-line error."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from evaluation.exported import ExportedPolicy, read_contract
+from pipeline.export import export
+from student.checkpoint import load_student
+from teacher.checkpoint import load_teacher
+from tests.helpers import train_main, twin_observations
+
+CHECKPOINTS = pathlib.Path(__file__).parents[2] / "checkpoints"
+
+
+@pytest.fixture(scope="module")
+def recorded() -> dict[str, np.ndarray]:
+    return twin_observations(load_teacher(CHECKPOINTS / "teacher"), steps=80)
+
+
+def _histories(proprio: np.ndarray, frames: int) -> np.ndarray:
+    """Every step's history window [steps * envs, frames, p], the first frame repeated before the start."""
+    padded = np.concatenate([np.repeat(proprio[:1], frames - 1, axis=0), proprio])
+    windows = np.stack([padded[t : t + frames] for t in range(len(proprio))])  # [steps, frames, envs, p]
+    return windows.transpose(0, 2, 1, 3).reshape(-1, frames, proprio.shape[-1])
+
+
+@pytest.mark.parametrize("kind", ["teacher", "student", "bc"])
+@pytest.mark.parametrize("suffix", [".onnx", ".npz"])
+def test_exported_files_give_the_jax_policys_actions(kind: str, suffix: str, recorded, tmp_path) -> None:
+    out = export(CHECKPOINTS / kind, tmp_path / f"{kind}{suffix}")
+    policy = ExportedPolicy(out)
+    if kind == "teacher":
+        obs = recorded["privileged"].reshape(-1, recorded["privileged"].shape[-1])
+        want = np.asarray(load_teacher(CHECKPOINTS / kind).policy(jnp.asarray(obs)))
+    else:
+        student = load_student(CHECKPOINTS / kind)
+        obs = _histories(recorded["proprio"], student.run.network.history_len)
+        want = np.asarray(student.apply(student.params, jnp.asarray(obs))[0])
+    got = policy._run(obs)
+    assert np.abs(want).max() > 0.3
+    np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
+    contract = read_contract(out)
+    assert contract == json.loads((tmp_path / f"{kind}{suffix}.contract.json").read_text())
+    assert contract["joints"][0] == "FR_hip_joint" and len(contract["default_pose_rad"]) == 12
+    assert contract["control_dt_s"] == 0.02 and contract["action"]["scale"] == 0.25
+    if kind != "teacher":
+        assert contract["history"]["frames"] == 50 and contract["inputs"] == "proprio_history"
+
+
+def test_the_exported_students_history_follows_its_contract(recorded, tmp_path) -> None:
+    """Fed step by step as the suite feeds it (`first` at the start), the exported student keeps the same history
+    a robot loop would build from the contract, and so gives the JAX student's actions."""
+    student = load_student(CHECKPOINTS / "student")
+    policy = ExportedPolicy(export(CHECKPOINTS / "student", tmp_path / "student.onnx"))
+    windows = _histories(recorded["proprio"], 50).reshape(len(recorded["proprio"]), -1, 50, 45)
+    for t in range(len(recorded["proprio"])):
+        obs = {"proprio": recorded["proprio"][t], "privileged": recorded["privileged"][t]}
+        got = policy(obs, np.full(obs["proprio"].shape[0], t == 0))
+        want = np.asarray(student.apply(student.params, jnp.asarray(windows[t]))[0])
+        np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
+
+
+def test_eval_scores_exported_files_and_names_what_is_wrong_with_a_bad_one(tmp_path) -> None:
+    onnx_file = export(CHECKPOINTS / "student", tmp_path / "student.onnx")
+    npz_file = export(CHECKPOINTS / "teacher", tmp_path / "teacher.npz")
+    out = train_main("eval", "--policy", str(onnx_file), str(npz_file), "--terrains", "flat", "--levels", "0",
+                     "--seeds", "1", "--workers", "1", "--out-dir", str(tmp_path / "eval"))  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "student.onnx" in out.stdout and "teacher.npz" in out.stdout
+    bad = {
+        "not ONNX": (tmp_path / "junk.onnx", b"not a model"),
+        "no contract": (tmp_path / "bare.npz", None),
+    }
+    np.savez(bad["no contract"][0], obs_mean=np.zeros(3))
+    bad["not ONNX"][0].write_bytes(bad["not ONNX"][1])
+    wrong = tmp_path / "wrong.onnx"
+    wrong.write_bytes(onnx_file.read_bytes())  # a student's model with a teacher's contract beside it
+    contract = json.loads((tmp_path / "teacher.npz.contract.json").read_text())
+    (tmp_path / "wrong.onnx.contract.json").write_text(json.dumps(contract))
+    import onnx
+
+    model = onnx.load(str(wrong))
+    del model.metadata_props[:]
+    onnx.save(model, str(wrong))
+    for what, path in (("not a readable", bad["not ONNX"][0]), ("no deploy contract", bad["no contract"][0]),
+                       ("does not match its contract", wrong)):  # fmt: skip
+        out = train_main("eval", "--policy", str(path))
+        assert out.returncode == 1 and what in out.stderr and "Traceback" not in out.stderr, out.stderr
+        assert out.stderr.count("\n") <= 1
