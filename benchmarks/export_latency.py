@@ -9,6 +9,7 @@ Usage: python benchmarks/export_latency.py [--policy checkpoints/student] [--ste
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import pathlib
@@ -47,6 +48,7 @@ def main() -> None:
     from pipeline.export import export, weights
 
     kind, arrays, contract = weights(args.policy)
+    ours = contract  # the env the policy was trained in is the one it is run in
     if kind == "teacher":
         from teacher.checkpoint import load_teacher
 
@@ -66,9 +68,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         for suffix in (".onnx", ".npz"):
             t0 = time.perf_counter()
-            policy = ExportedPolicy(export(args.policy, pathlib.Path(d) / f"policy{suffix}"))
-            row = {"convert_s": time.perf_counter() - t0, **percentiles(policy._run, one, args.steps)}
-            row["max_abs_diff"] = float(np.abs(policy._run(probe) - want).max())
+            policy = ExportedPolicy(export(args.policy, pathlib.Path(d) / f"policy{suffix}"), ours)
+            step = functools.partial(policy.act, first=None)
+            row = {"convert_s": time.perf_counter() - t0, **percentiles(step, one, args.steps)}
+            row["max_abs_diff"] = float(np.abs(policy.act(probe, None) - want).max())
             rows[f"train.py export {suffix}"] = row
         try:
             from jax2onnx import to_onnx

@@ -1,6 +1,10 @@
-"""Exported policies (`train.py export`: .onnx, or .npz weights) as evaluation policies, through the deployment
-path: onnxruntime for ONNX, a pure-NumPy forward pass for .npz, each fed by its deploy contract (envs/contract.py),
-the student's history kept as the contract says.
+"""Policies known by their deploy contract (envs/contract.py) as evaluation policies: exported files
+(`train.py export`, or another framework's ONNX with a contract beside it) through the deployment path
+(onnxruntime for ONNX, a pure-NumPy forward pass for .npz), and a user's Python policy factory.
+
+Each is adapted to this env by its contract (`Adapter`): the observation slices it names are gathered from
+this env's (any order, any subset), its action is mapped through its own default pose, scale and clip to this
+env's joint targets, and a student's history is kept as its contract says.
 
 The NumPy forward pass is the reference a robot computer without onnxruntime can copy: for a teacher
 `policy(MLP on [x_proprio, encoder(x_rest)])` with `x = clip((obs - mean) / std, -5, 5)`; for a student
@@ -11,15 +15,22 @@ every layer but each network's last.
 
 from __future__ import annotations
 
+import importlib
 import json
 import pathlib
+import sys
 from typing import Any
 
 import numpy as np
 
 from common.errors import CheckpointError
 
-CONTRACT_KEYS = ("contract_version", "joints", "action", "control_dt_s", "observation", "inputs")
+CONTRACT_KEYS = ("joints", "default_pose_rad", "action", "control_dt_s", "observation", "inputs")
+INPUTS = {  # what a model reads: its contract's `inputs` -> the observation group its slices come from
+    "privileged": "privileged",  # the privileged observation of this step (a teacher)
+    "proprio": "proprio",  # this step's proprioception (a memoryless or self-recurrent student)
+    "proprio_history": "proprio",  # the last `history.frames` proprio frames, oldest first (a TCN student)
+}
 
 
 def elu(x: np.ndarray) -> np.ndarray:
@@ -57,6 +68,20 @@ def numpy_forward(w: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
     return _mlp(w, "head", np.concatenate([x[:, -1], z], axis=-1))
 
 
+def check_contract(contract: Any, where: str) -> dict[str, Any]:
+    """`contract` if it has the fields a policy needs here, else a one-line CheckpointError naming `where`."""
+    if not isinstance(contract, dict):
+        raise CheckpointError(f"{where}: a deploy contract is a dict (JSON object), not {type(contract).__name__}")
+    missing = [k for k in CONTRACT_KEYS if k not in contract]
+    if contract.get("inputs") == "proprio_history" and "frames" not in contract.get("history", {}):
+        missing.append("history.frames")
+    if missing:
+        raise CheckpointError(f"{where}: deploy contract missing {', '.join(missing)} (see envs/contract.py)")
+    if contract["inputs"] not in INPUTS:
+        raise CheckpointError(f"{where}: deploy contract inputs {contract['inputs']!r}: expected one of {list(INPUTS)}")
+    return contract
+
+
 def read_contract(path: str | pathlib.Path) -> dict[str, Any]:
     """The deploy contract of an exported file: its metadata (ONNX) or its `contract` entry (.npz), else the
     `<file>.contract.json` beside it; a one-line CheckpointError naming what is wrong."""
@@ -88,48 +113,167 @@ def read_contract(path: str | pathlib.Path) -> dict[str, Any]:
         contract = json.loads(text)
     except json.JSONDecodeError as e:
         raise CheckpointError(f"{path}: its deploy contract is not JSON ({e})") from e
-    missing = [k for k in CONTRACT_KEYS if k not in contract]
-    if missing or contract["inputs"] not in ("privileged", "proprio_history"):
-        raise CheckpointError(f"{path}: deploy contract missing {missing or 'a known `inputs`'}; re-export it")
-    return contract
+    return check_contract(contract, str(path))
 
 
-class ExportedPolicy:
-    """An exported file as an evaluation policy: ONNX through onnxruntime (one thread), .npz through
-    numpy_forward; a student's history built per episode as its contract says."""
+class Adapter:
+    """How a policy with deploy contract `theirs` runs in this env, whose own contract is `ours`: which of
+    this env's observation entries make its input, and the affine maps between its actions and this env's.
+    Every mismatch this cannot bridge (joints, control rate, an unknown or resized slice) is a CheckpointError."""
 
-    def __init__(self, path: str | pathlib.Path) -> None:
-        path = pathlib.Path(path)
-        self.contract = contract = read_contract(path)
-        self.frames = int(contract["history"]["frames"]) if contract["inputs"] == "proprio_history" else 0
-        sizes = {k: sum(s["size"] for s in v) for k, v in contract["observation"].items()}
-        want = (self.frames, sizes["proprio"]) if self.frames else (sizes["privileged"],)
-        if path.suffix == ".onnx":
-            import onnxruntime as ort
+    def __init__(self, theirs: dict[str, Any], ours: dict[str, Any], where: str) -> None:
+        if list(theirs["joints"]) != list(ours["joints"]):
+            raise CheckpointError(f"{where}: joint order {theirs['joints']} is not this env's {ours['joints']}")
+        if abs(float(theirs["control_dt_s"]) - float(ours["control_dt_s"])) > 1e-9:
+            raise CheckpointError(
+                f"{where}: control period {theirs['control_dt_s']} s; this env steps every {ours['control_dt_s']} s"
+            )
+        group = INPUTS[theirs["inputs"]]
+        offsets, at = {}, 0
+        for s in ours["observation"][group]:
+            offsets[s["name"]] = (at, int(s["size"]))
+            at += int(s["size"])
+        index, at_theirs = [], {}
+        for s in theirs["observation"].get(group, []):
+            name, size = s["name"], int(s["size"])
+            if name not in offsets or offsets[name][1] != size:
+                have = {k: v[1] for k, v in offsets.items()}
+                raise CheckpointError(f"{where}: observation {group}.{name} [{size}] is not in this env's {have}")
+            at_theirs[name] = np.arange(len(index), len(index) + size)
+            index.extend(range(offsets[name][0], offsets[name][0] + size))
+        if not index:
+            raise CheckpointError(f"{where}: its contract's observation lists no {group!r} slices")
+        self.group, self.index = group, np.asarray(index)
+        self.identity_input = np.array_equal(self.index, np.arange(at))
+        self.joint_pos = at_theirs.get("joint_pos", np.zeros(0, int))
+        self.last_action = at_theirs.get("last_action", np.zeros(0, int))
+        self.frames = int(theirs["history"]["frames"]) if theirs["inputs"] == "proprio_history" else 0
+        # joint target = pose + scale * clip(action, -clip, clip), for them and for this env: their action maps
+        # to this env's action a = (pose_t - pose_o + scale_t * clip_t(a_t)) / scale_o, and back (last_action);
+        # joint_pos is measured from the default pose, so theirs is this env's + pose_o - pose_t.
+        self.their_pose = np.asarray(theirs["default_pose_rad"], np.float32)
+        self.our_pose = np.asarray(ours["default_pose_rad"], np.float32)
+        self.their_scale, self.our_scale = float(theirs["action"]["scale"]), float(ours["action"]["scale"])
+        self.their_clip = float(theirs["action"]["clip"])
+        self.same_action = (
+            np.allclose(self.their_pose, self.our_pose, atol=1e-6)
+            and self.their_scale == self.our_scale
+            and self.their_clip >= float(ours["action"]["clip"])
+        )
+        self.input_shape = (self.frames, len(index)) if self.frames else (len(index),)
 
-            options = ort.SessionOptions()
-            options.intra_op_num_threads = options.inter_op_num_threads = 1
-            self.session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-            (inp,) = self.session.get_inputs()
-            self.input = inp.name
-            if tuple(inp.shape[1:]) != want:
-                raise CheckpointError(f"{path}: model input {inp.name} {inp.shape} does not match its contract {want}")
-            self._run = lambda x: self.session.run(None, {self.input: x})[0]
-        else:
-            with np.load(path, allow_pickle=False) as f:
-                w = {k: f[k] for k in f.files if k != "contract"}
-            if w.get("obs_mean") is None or tuple(w["obs_mean"].shape) != want[-1:]:
-                raise CheckpointError(f"{path}: weights do not match its contract's input size {want}")
-            self._run = lambda x: numpy_forward(w, x)
+    def inputs(self, obs: dict[str, Any]) -> np.ndarray:
+        """Their input frame [B, n] from this env's observation."""
+        x = np.asarray(obs[self.group], np.float32)
+        x = x if self.identity_input else x[:, self.index]
+        if not self.same_action:  # joint angles and this env's previous action, in their terms
+            x = x.copy()
+            x[:, self.joint_pos] += self.our_pose - self.their_pose
+            ours = x[:, self.last_action]
+            x[:, self.last_action] = (self.our_pose + self.our_scale * ours - self.their_pose) / self.their_scale
+        return x
+
+    def actions(self, theirs: np.ndarray) -> np.ndarray:
+        """This env's actions [B, 12] for their actions [B, 12]."""
+        theirs = np.asarray(theirs, np.float32)
+        if self.same_action:
+            return theirs
+        target = self.their_pose + self.their_scale * np.clip(theirs, -self.their_clip, self.their_clip)
+        return ((target - self.our_pose) / self.our_scale).astype(np.float32)
+
+
+class ContractPolicy:
+    """`act(inputs [B, *input_shape], first [B]) -> actions [B, 12]` of a model with deploy contract `contract`,
+    as an evaluation policy of the env whose contract is `ours`; a student's history is built per episode."""
+
+    def __init__(self, contract: dict[str, Any], act: Any, ours: dict[str, Any], where: str) -> None:
+        self.adapter, self.act, self.where = Adapter(contract, ours, where), act, where
+        self.frames = self.adapter.frames
         self.history: np.ndarray | None = None
 
+    def check(self) -> None:
+        """Run the model once on a batch of 2 zero inputs: a wrong output is a one-line error up front."""
+        try:
+            out = np.asarray(self.act(np.zeros((2, *self.adapter.input_shape), np.float32), np.ones(2, bool)))
+        except Exception as e:  # a user's model can raise anything on a wrong input
+            raise CheckpointError(
+                f"{self.where}: the model failed on inputs of shape {(2, *self.adapter.input_shape)} "
+                f"({type(e).__name__}: {e})"
+            ) from e
+        if out.shape != (2, 12) or not np.all(np.isfinite(out)):
+            raise CheckpointError(f"{self.where}: the model returned {out.shape} (finite?), expected (2, 12) actions")
+
     def __call__(self, obs: dict[str, Any], first: Any) -> np.ndarray:
-        if not self.frames:
-            return np.asarray(self._run(np.asarray(obs["privileged"], np.float32)), np.float32)
-        frame = np.asarray(obs["proprio"], np.float32)
-        first = np.asarray(first, bool)
-        if self.history is None or self.history.shape[0] != frame.shape[0]:
-            self.history = np.repeat(frame[:, None], self.frames, axis=1)
-        rolled = np.concatenate([self.history[:, 1:], frame[:, None]], axis=1)
-        self.history = np.where(first[:, None, None], frame[:, None], rolled)  # the contract's reset rule
-        return np.asarray(self._run(self.history), np.float32)
+        frame, first = self.adapter.inputs(obs), np.asarray(first, bool)
+        if self.frames:
+            if self.history is None or self.history.shape[0] != frame.shape[0]:
+                self.history = np.repeat(frame[:, None], self.frames, axis=1)
+            rolled = np.concatenate([self.history[:, 1:], frame[:, None]], axis=1)
+            self.history = np.where(first[:, None, None], frame[:, None], rolled)  # the contract's reset rule
+            frame = self.history
+        return self.adapter.actions(self.act(frame, first))
+
+
+def _file_model(path: pathlib.Path, contract: dict[str, Any]) -> Any:
+    """act(inputs, first) of an exported file: an onnxruntime session (one thread) or the NumPy forward pass."""
+    frames = int(contract["history"]["frames"]) if contract["inputs"] == "proprio_history" else 0
+    group = INPUTS[contract["inputs"]]
+    size = sum(int(s["size"]) for s in contract["observation"][group])
+    want = (frames, size) if frames else (size,)
+    if path.suffix == ".npz":
+        with np.load(path, allow_pickle=False) as f:
+            w = {k: f[k] for k in f.files if k != "contract"}
+        if w.get("obs_mean") is None or tuple(w["obs_mean"].shape) != want[-1:]:
+            raise CheckpointError(f"{path}: weights do not match its contract's input size {want}")
+        return lambda x, first: numpy_forward(w, x)
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    inputs = session.get_inputs()
+    if len(inputs) != 1:
+        names = [i.name for i in inputs]
+        raise CheckpointError(f"{path}: the model takes inputs {names}; models of one input are supported")
+    name, shape = inputs[0].name, inputs[0].shape
+    if tuple(shape[1:]) != want:
+        raise CheckpointError(f"{path}: model input {name} {shape} does not match its contract {want}")
+    if shape[0] == 1:  # exported with a fixed batch of one (rsl_rl's exporter does): run row by row
+        return lambda x, first: np.concatenate([session.run(None, {name: row[None]})[0] for row in x])
+    return lambda x, first: session.run(None, {name: x})[0]
+
+
+class ExportedPolicy(ContractPolicy):
+    """An exported file (.onnx or .npz with its contract) as an evaluation policy of the env with contract `ours`."""
+
+    def __init__(self, path: str | pathlib.Path, ours: dict[str, Any]) -> None:
+        path = pathlib.Path(path)
+        contract = read_contract(path)
+        super().__init__(contract, _file_model(path, contract), ours, str(path))
+
+
+def load_factory(spec: str) -> tuple[dict[str, Any], Any]:
+    """(contract, act) from a user's `module:function` (module importable from the working directory): the
+    function takes no arguments and returns its policy's deploy contract and `act(inputs, first) -> actions`."""
+    module_name, _, function_name = spec.partition(":")
+    if str(pathlib.Path.cwd()) not in sys.path:
+        sys.path.insert(0, str(pathlib.Path.cwd()))
+    try:
+        function = getattr(importlib.import_module(module_name), function_name)
+    except (ImportError, AttributeError) as e:
+        raise CheckpointError(f"{spec}: cannot load {function_name} from module {module_name} ({e})") from e
+    try:
+        made = function()
+    except Exception as e:  # a user's code can raise anything
+        raise CheckpointError(f"{spec}: {function_name}() raised {type(e).__name__}: {e}") from e
+    if not (isinstance(made, tuple) and len(made) == 2 and callable(made[1])):
+        raise CheckpointError(f"{spec}: {function_name}() must return (contract, act), got {type(made).__name__}")
+    return check_contract(made[0], spec), made[1]
+
+
+class FactoryPolicy(ContractPolicy):
+    """A user's policy factory `module:function` (see load_factory) as an evaluation policy."""
+
+    def __init__(self, spec: str, ours: dict[str, Any]) -> None:
+        contract, act = load_factory(spec)
+        super().__init__(contract, act, ours, spec)

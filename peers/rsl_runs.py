@@ -1,11 +1,17 @@
 """rsl_rl runner configs (plain dicts, rsl_rl >= 6) for this env: PPO with legged_gym's rough-terrain settings, and
 Distillation from the project's teacher into rsl_rl's MLP or recurrent student at its published defaults (Isaac
-Lab's ANYmal-D distillation config: 120 steps per env, 2 epochs, lr 1e-3, gradient length 15, student std 0.1)."""
+Lab's ANYmal-D distillation config: 120 steps per env, 2 epochs, lr 1e-3, gradient length 15, student std 0.1); and
+a policy exported by rsl_rl's own ONNX exporter with this env's deploy contract beside it, for `train.py eval`."""
 
 from __future__ import annotations
 
+import json
+import pathlib
 from typing import Any, Literal
 
+from common import checkpoint as io
+from envs import contract as contract_lib
+from envs.config import EnvConfig
 from peers import rsl_teacher
 from teacher.checkpoint import Teacher
 
@@ -14,8 +20,10 @@ Student = Literal["mlp", "rnn"]
 
 def ppo(num_steps_per_env: int = 24) -> dict[str, Any]:
     """A privileged PPO teacher: legged_gym's rough-terrain runner (actor and critic [512, 256, 128] ELU, init std 1,
-    5 epochs x 4 minibatches, lr 1e-3 adaptive to KL 0.01, clip 0.2, entropy 0.01, gamma 0.99, lambda 0.95)."""
-    mlp = {"class_name": "MLPModel", "hidden_dims": [512, 256, 128], "activation": "elu"}
+    5 epochs x 4 minibatches, lr 1e-3 adaptive to KL 0.01, clip 0.2, entropy 0.01, gamma 0.99, lambda 0.95).
+    Observations are normalized by rsl_rl's empirical normalizer: legged_gym scales them by hand, this env
+    reports raw SI units (joint velocities of ~20 rad/s beside unit gravity vectors)."""
+    mlp = {"class_name": "MLPModel", "hidden_dims": [512, 256, 128], "activation": "elu", "obs_normalization": True}
     return {
         "num_steps_per_env": num_steps_per_env,
         "save_interval": 50,
@@ -66,3 +74,20 @@ def distillation(teacher: Teacher, student: Student = "mlp", num_steps_per_env: 
         },
         "logger": "tensorboard",
     }
+
+
+INPUTS = {"privileged": "privileged", "policy": "proprio"}  # an rsl_rl actor's group -> the contract's inputs
+
+
+def export_onnx(runner: Any, cfg: EnvConfig, out: str | pathlib.Path) -> pathlib.Path:
+    """Export an rsl_rl runner's policy with rsl_rl's own exporter (`export_policy_to_onnx`) to `out` and write
+    the deploy contract of env `cfg` beside it (`<out>.contract.json`), so `train.py eval --policy out` scores it.
+    The policy must read one of this env's groups ("privileged" for a PPO teacher, "policy" for an MLP student)."""
+    out = pathlib.Path(out)
+    groups = runner.cfg["obs_groups"]["actor" if "actor" in runner.cfg["obs_groups"] else "student"]
+    if len(groups) != 1 or groups[0] not in INPUTS:
+        raise ValueError(f"export_onnx: the policy reads groups {groups}; one of {list(INPUTS)} is exportable")
+    runner.export_policy_to_onnx(str(out.parent), out.name)
+    contract = {**contract_lib.contract(cfg, INPUTS[groups[0]]), "kind": "rsl_rl", "source": "rsl_rl OnPolicyRunner"}
+    io.atomic_write(out.with_name(out.name + ".contract.json"), json.dumps(contract, indent=1).encode())
+    return out

@@ -1,15 +1,19 @@
-"""Evaluation policies from checkpoint paths, whatever their kind (teacher, DAgger student, BC student, or a
-student trained by a peer: rsl_rl's Distillation, brax's bc)."""
+"""Evaluation policies from what `train.py eval --policy` names: checkpoint directories whatever their kind
+(teacher, DAgger student, BC student, or a student trained by a peer: rsl_rl's Distillation, brax's bc), exported
+files (.onnx, .npz) and users' `module:function` policy factories, the last two through their deploy contracts."""
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import pathlib
+import re
 
 import envs
 from common import configio
 from common.errors import CheckpointError, ConfigError
+from envs import contract as contract_lib
 from envs import observations
 from envs.config import EnvConfig
 from evaluation import exported
@@ -19,45 +23,57 @@ from student import checkpoint as student_ckpt
 from teacher import checkpoint as teacher_ckpt
 
 
-def exported_env(path: str) -> tuple[EnvConfig, observations.Layout]:
-    """The env an exported policy was trained in (its contract's env_config, else the default env) and the
-    observation layout its contract declares."""
-    contract = exported.read_contract(path)
-    try:
-        env = configio.from_dict(EnvConfig, contract["env_config"], "env_config") if "env_config" in contract else None
-    except (ConfigError, TypeError) as e:
-        raise CheckpointError(f"{path}: its contract's env_config is unreadable ({e})") from e
-    layout = {k: [(s["name"], int(s["size"])) for s in v] for k, v in contract["observation"].items()}
-    return env or envs.rough(), layout
+def contract_env(contract: dict, where: str) -> EnvConfig:
+    """The env a policy known by its deploy contract runs in: its contract's env_config (our own exports carry
+    it), else the default env with the contract's PD gains where it states them."""
+    if "env_config" in contract:
+        try:
+            return configio.from_dict(EnvConfig, contract["env_config"], "env_config")
+        except (ConfigError, TypeError) as e:
+            raise CheckpointError(f"{where}: its contract's env_config is unreadable ({e})") from e
+    cfg = envs.rough()
+    gains = {k: float(contract[c]) for k, c in (("kp", "kp_nm_per_rad"), ("kd", "kd_nms_per_rad")) if c in contract}
+    return dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, **gains)) if gains else cfg
+
+
+def is_factory(path: str) -> bool:
+    """`module.sub:function`, a user's policy factory (not a file or directory)."""
+    return re.fullmatch(r"[A-Za-z_][\w.]*:[A-Za-z_]\w*", path) is not None and not pathlib.Path(path).exists()
+
+
+def _load(path: str) -> tuple[EnvConfig, observations.Layout | None, object]:
+    """(env config, observation layout or None for a contract policy, policy class) of one --policy; the
+    policy's files are read now, so a bad one is an error here, not in a worker."""
+    if is_factory(path) or pathlib.Path(path).suffix in (".onnx", ".npz"):
+        policy_cls = exported.FactoryPolicy if is_factory(path) else exported.ExportedPolicy
+        contract = exported.load_factory(path)[0] if is_factory(path) else exported.read_contract(path)
+        return contract_env(contract, path), None, policy_cls
+    config = pathlib.Path(path) / "config.json"
+    kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
+    if kind in peer_students.KINDS:  # a student trained by rsl_rl or brax on this env
+        _, _, peer_teacher_run, layout = peer_students.read_config(path)
+        peer_students.POLICIES[kind](path)  # loads its weights now
+        return peer_teacher_run.env, layout, peer_students.POLICIES[kind]
+    if kind in student_ckpt.KINDS:
+        loaded = student_ckpt.load_student(path)
+        return loaded.teacher_run.env, loaded.layout, student_ckpt.StudentEvalPolicy
+    loaded = teacher_ckpt.load_teacher(path)
+    return loaded.run.env, loaded.layout, teacher_ckpt.TeacherEvalPolicy
 
 
 def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
-    """(env config, {name: picklable policy factory}) for `train.py eval`; the kind (teacher, student, bc) is
-    read from each checkpoint, and every observation layout must match the evaluation env's."""
+    """(env config, {name: picklable policy factory}) for `train.py eval`: each --policy is a checkpoint
+    directory (its kind read from it), an exported .onnx/.npz, a user's `module:function` factory, or `zero`.
+    Checkpoints must share the evaluation env's observation layout; contract policies are adapted to it."""
     if not paths:
         raise SystemExit("eval: give at least one --policy (a checkpoint directory, or `zero` for standing still)")
-    env_cfg, factories = None, {}
+    env_cfg, loaded = None, {}
     for path in paths:
         if path == "zero":
-            factories["zero"] = zero_policy
+            loaded["zero"] = (path, None, None)
             continue
-        config = pathlib.Path(path) / "config.json"
         try:
-            kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
-            if pathlib.Path(path).suffix in (".onnx", ".npz"):  # an exported policy, run as a robot would run it
-                run_env, layout = exported_env(path)
-                policy_cls = exported.ExportedPolicy
-                policy_cls(path)  # opens the model now: a bad file is an error here, not in a worker
-            elif kind in peer_students.KINDS:  # a student trained by rsl_rl or brax on this env
-                _, _, peer_teacher_run, layout = peer_students.read_config(path)
-                run_env, policy_cls = peer_teacher_run.env, peer_students.POLICIES[kind]
-                policy_cls(path)  # loads its weights now: a bad file is an error here, not in a worker
-            elif kind in student_ckpt.KINDS:
-                loaded = student_ckpt.load_student(path)  # reads every file now: errors here, not in a worker
-                run_env, layout, policy_cls = loaded.teacher_run.env, loaded.layout, student_ckpt.StudentEvalPolicy
-            else:
-                loaded = teacher_ckpt.load_teacher(path)
-                run_env, layout, policy_cls = loaded.run.env, loaded.layout, teacher_ckpt.TeacherEvalPolicy
+            run_env, layout, policy_cls = _load(path)
         except (CheckpointError, json.JSONDecodeError) as e:
             raise SystemExit(f"eval: {e}") from None
         if env_cfg is None:
@@ -68,11 +84,25 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
                 f"{', '.join(differ)} (evaluate it alone to see it in its own)"
             )
         expected = observations.layout_record(env_cfg)
-        if layout != expected:
+        if layout is not None and layout != expected:
             raise SystemExit(
                 f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "
                 f"has {expected['privileged']}; evaluate policies of one env config together"
             )
         name = pathlib.Path(path).name or path
-        factories[name if name not in factories else path] = functools.partial(policy_cls, path)
-    return env_cfg or envs.rough(), factories
+        loaded[name if name not in loaded else path] = (path, layout, policy_cls)
+    env_cfg = env_cfg or envs.rough()
+    ours = contract_lib.contract(env_cfg, "privileged")
+    factories = {}
+    for name, (path, layout, policy_cls) in loaded.items():
+        if policy_cls is None:
+            factories[name] = zero_policy
+        elif layout is None:  # a contract policy: adapted to the evaluation env, checked once here
+            try:
+                policy_cls(path, ours).check()
+            except CheckpointError as e:
+                raise SystemExit(f"eval: {e}") from None
+            factories[name] = functools.partial(policy_cls, path, ours)
+        else:
+            factories[name] = functools.partial(policy_cls, path)
+    return env_cfg, factories

@@ -1,5 +1,6 @@
-"""rsl_rl on the project's env and teacher: the torch teacher gives the flax teacher's actions, and rsl_rl's own
-OnPolicyRunner (PPO) and DistillationRunner train on the env through the VecEnv adapter."""
+"""rsl_rl on the project's env and teacher: the torch teacher gives the flax teacher's actions, rsl_rl's own
+OnPolicyRunner (PPO) and DistillationRunner train on the env through the VecEnv adapter, and a policy exported by
+rsl_rl's own ONNX exporter is scored by the CPU suite."""
 
 from __future__ import annotations
 
@@ -83,6 +84,24 @@ def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pa
     ppo.learn(1)
     assert not torch.equal(before, _flat(ppo.alg.actor))
 
+    # rsl_rl's own ONNX export of the PPO policy, with this env's contract beside it, through the deployment path:
+    # the same actions as rsl_rl's inference policy (its normalizer folded in), then scored by the CPU suite.
+    from envs.contract import contract as env_contract
+    from evaluation.exported import ExportedPolicy
+    from tests.helpers import smoke_config, train_main
+
+    onnx_file = rsl_runs.export_onnx(ppo, smoke_config(), tmp_path / "rsl_ppo.onnx")
+    obs = vec_env.get_observations()
+    with torch.no_grad():
+        want = ppo.get_inference_policy("cpu")(obs).numpy()
+    exported = ExportedPolicy(onnx_file, env_contract(smoke_config(), "privileged"))
+    got = exported({"proprio": obs["policy"].numpy(), "privileged": obs["privileged"].numpy()}, np.ones(8, bool))
+    assert np.abs(want).max() > 0.05
+    np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
+    out = train_main("eval", "--policy", str(onnx_file), "--levels", "0", "--seeds", "1", "--terrains", "flat",
+                     "--workers", "1", "--out-dir", str(tmp_path / "eval_ppo"))  # fmt: skip
+    assert out.returncode == 0 and "rsl_ppo.onnx" in out.stdout, out.stderr[-2000:]
+
     teacher = load_teacher(dummy_teacher)
     cfg = rsl_runs.distillation(teacher, "rnn", num_steps_per_env=15)
     runner = DistillationRunner(vec_env, cfg, log_dir=None, device="cpu")
@@ -101,7 +120,6 @@ def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pa
 
     # The distilled student as a checkpoint the CPU suite scores: the same actions as rsl_rl's model, then a run.
     from peers.students import RslStudentPolicy, save_rsl_student
-    from tests.helpers import train_main
 
     path = save_rsl_student(tmp_path / "rsl_student", cfg["student"], runner.alg.get_policy(), teacher.run)
     model = runner.alg.get_policy()

@@ -11,6 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import envs
+from envs.contract import contract as env_contract
 from evaluation.exported import ExportedPolicy, read_contract
 from pipeline.export import export
 from student.checkpoint import load_student
@@ -18,6 +20,7 @@ from teacher.checkpoint import load_teacher
 from tests.helpers import train_main, twin_observations
 
 CHECKPOINTS = pathlib.Path(__file__).parents[2] / "checkpoints"
+OURS = env_contract(envs.rough(), "privileged")  # the shipped checkpoints' env
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +39,7 @@ def _histories(proprio: np.ndarray, frames: int) -> np.ndarray:
 @pytest.mark.parametrize("suffix", [".onnx", ".npz"])
 def test_exported_files_give_the_jax_policys_actions(kind: str, suffix: str, recorded, tmp_path) -> None:
     out = export(CHECKPOINTS / kind, tmp_path / f"{kind}{suffix}")
-    policy = ExportedPolicy(out)
+    policy = ExportedPolicy(out, OURS)
     if kind == "teacher":
         obs = recorded["privileged"].reshape(-1, recorded["privileged"].shape[-1])
         want = np.asarray(load_teacher(CHECKPOINTS / kind).policy(jnp.asarray(obs)))
@@ -44,7 +47,7 @@ def test_exported_files_give_the_jax_policys_actions(kind: str, suffix: str, rec
         student = load_student(CHECKPOINTS / kind)
         obs = _histories(recorded["proprio"], student.run.network.history_len)
         want = np.asarray(student.apply(student.params, jnp.asarray(obs))[0])
-    got = policy._run(obs)
+    got = policy.act(obs, None)
     assert np.abs(want).max() > 0.3
     np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
     contract = read_contract(out)
@@ -59,7 +62,7 @@ def test_the_exported_students_history_follows_its_contract(recorded, tmp_path) 
     """Fed step by step as the suite feeds it (`first` at the start), the exported student keeps the same history
     a robot loop would build from the contract, and so gives the JAX student's actions."""
     student = load_student(CHECKPOINTS / "student")
-    policy = ExportedPolicy(export(CHECKPOINTS / "student", tmp_path / "student.onnx"))
+    policy = ExportedPolicy(export(CHECKPOINTS / "student", tmp_path / "student.onnx"), OURS)
     windows = _histories(recorded["proprio"], 50).reshape(len(recorded["proprio"]), -1, 50, 45)
     for t in range(len(recorded["proprio"])):
         obs = {"proprio": recorded["proprio"][t], "privileged": recorded["privileged"][t]}
