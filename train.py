@@ -6,6 +6,7 @@
     python train.py eval --policy PATH [PATH ...]   CPU evaluation suite over terrain types (C MuJoCo)
     python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)
     python train.py export --policy PATH --out FILE.onnx|FILE.npz   a policy for a robot computer, with its contract
+    python train.py view --policy PATH [--terrain TYPE --level N | --terrain-file F]   watch it walk, steer it
 
 Every subcommand takes `--help`. Configs are frozen dataclasses parsed by tyro; unknown flags are errors.
 """
@@ -79,9 +80,31 @@ def bench(cfg: Bench) -> None:
     runpy.run_path(str(ROOT / "benchmarks" / "env_throughput.py"), run_name="__main__")
 
 
+def view(cfg: object) -> None:
+    """Watch one policy in MuJoCo's viewer (evaluation/viewer.py) on the episode its flags name."""
+    from evaluation.run import EvalRun, episodes_for
+    from evaluation.terrain_file import TerrainFileError
+    from evaluation.viewer import view as open_viewer
+    from pipeline.policies import policy_factories
+
+    env_cfg, factories = policy_factories((cfg.policy,))
+    if not 0 <= cfg.level < env_cfg.terrain.num_levels:
+        raise SystemExit(f"view: --level {cfg.level} outside 0..{env_cfg.terrain.num_levels - 1}")
+    where = {"terrain_file": cfg.terrain_file, "terrain_cell": cfg.terrain_cell, "terrain_height": cfg.terrain_height}
+    run = EvalRun(terrains=(cfg.terrain,), levels=(cfg.level,), seeds=cfg.seed + 1, commands=("forward",), **where)
+    try:
+        env_cfg, episodes = episodes_for(run, env_cfg)
+    except (TerrainFileError, ValueError) as e:
+        raise SystemExit(f"view: {e}") from None
+    status = open_viewer(env_cfg, next(iter(factories.values())), episodes[-1], cfg)
+    if status:
+        raise SystemExit(status)
+
+
 def subcommands() -> dict[str, type]:
     """The subcommands and their config classes (tyro builds the CLI from them)."""
     from evaluation.run import EvalRun
+    from evaluation.viewer import ViewRun
     from student.config import StudentRun
     from teacher.config import TeacherRun
 
@@ -92,6 +115,7 @@ def subcommands() -> dict[str, type]:
         "eval": EvalRun,
         "bench": Bench,
         "export": Export,
+        "view": ViewRun,
     }
 
 
@@ -123,8 +147,9 @@ def compiles_mjx(cfg: object) -> bool:
     those in a third to a half less time (common/xla_cpu.py) but run the evaluation's policy networks 1.3-2.5x
     slower (benchmarks/RESULTS.md), so `eval` without --also-mjx keeps XLA's default."""
     from evaluation.run import EvalRun
+    from evaluation.viewer import ViewRun
 
-    if isinstance(cfg, Export):
+    if isinstance(cfg, Export | ViewRun):
         return False
     return not isinstance(cfg, EvalRun) or cfg.also_mjx
 
@@ -132,6 +157,7 @@ def compiles_mjx(cfg: object) -> bool:
 def dispatch(cfg: object) -> None:
     """Run the subcommand a parsed config belongs to."""
     from evaluation.run import EvalRun
+    from evaluation.viewer import ViewRun
     from student.config import StudentRun
     from teacher.config import TeacherRun
 
@@ -158,6 +184,8 @@ def dispatch(cfg: object) -> None:
             raise SystemExit(f"eval: {e}") from None
         print("\n".join(f"wrote {k}: {v}" for k, v in paths.items() if v) + "\n")
         report.print_summary(totals)
+    elif isinstance(cfg, ViewRun):
+        view(cfg)
     elif isinstance(cfg, Export):
         from pipeline.export import export
 

@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs import terrain as terrain_lib
 from envs.config import EnvConfig
-from evaluation.episodes import Episode, command_at, episode_dr, episode_map, segment_at
+from evaluation.episodes import Episode, command_at, episode_dr, episode_map, segment_at, start_qpos
 from evaluation.policy import PolicyFactory
 
 
@@ -18,11 +17,7 @@ def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str,
 
     twin = MujocoTwin(cfg, 1)
     heights = episode_map(cfg, ep)[None]
-    qpos = twin.home_qpos[None].copy()
-    qpos[0, 0:2] = ep.start
-    qpos[0, 2] += terrain_lib.height_at(
-        np, heights[0], ep.start[0], ep.start[1], cfg.terrain.half_extent, cfg.terrain.cell
-    )
+    qpos = start_qpos(cfg, [ep], heights, twin.home_qpos)
     command, heading = command_at(ep, 0)
     obs = twin.reset(heights, [episode_dr(cfg, ep, nominal)], qpos, command[None], heading=np.array([heading]))
     try:  # created after reset: the renderer uploads the height field it finds in the model
