@@ -24,12 +24,13 @@ import time
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def measure(policies: list[str], suite: str, workers: int, split: str) -> dict:
+def measure(policies: list[str], suite: str, workers: int, split: str, cache: str) -> dict:
     with tempfile.TemporaryDirectory() as out:
         argv = [sys.executable, str(ROOT / "train.py"), "eval", "--policy", *policies, "--workers", str(workers)]
-        argv += ["--split", split, "--out-dir", out] + (["--full"] if suite == "full" else [])
+        argv += ["--split", split, "--out-dir", out, "--compile-cache", cache] + (["--full"] if suite == "full" else [])
+        env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"}
         t0 = time.perf_counter()
-        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, env={**os.environ, "JAX_PLATFORMS": "cpu"})
+        subprocess.run(argv, check=True, stdout=subprocess.DEVNULL, env={**env, "JAX_PLATFORMS": "cpu"})
         wall = time.perf_counter() - t0
         episodes = json.loads((pathlib.Path(out) / "suite.json").read_text())["episodes"]
     simulated = sum(e["duration_s"] for eps in episodes.values() for e in eps)
@@ -38,6 +39,7 @@ def measure(policies: list[str], suite: str, workers: int, split: str) -> dict:
         "suite": suite,
         "policies": len(policies),
         "workers": workers,
+        "compile_cache": "warm" if cache else "off",
         "episodes": sum(len(eps) for eps in episodes.values()),
         "simulated_s": round(simulated, 1),
         "wall_s": round(wall, 1),
@@ -53,18 +55,27 @@ def main() -> None:
     parser.add_argument("--suites", nargs="+", default=["default", "full"], choices=["default", "full"])
     parser.add_argument("--workers", nargs="+", type=int, default=[1, 2])
     parser.add_argument("--split", default="dev", choices=["dev", "test"])
+    parser.add_argument("--cache", nargs="+", default=["off", "warm"], choices=["off", "warm"],
+                        help="eval's compile cache: off, or warm (filled by a run before)")  # fmt: skip
     args = parser.parse_args()
-    rows = [measure(args.policy, s, w, args.split) for s in args.suites for w in args.workers]
+    rows = []
+    with tempfile.TemporaryDirectory() as cache_dir:
+        for mode in args.cache:
+            if mode == "warm":  # one untimed run fills the cache
+                measure(args.policy, "default", 2, args.split, cache_dir)
+            cache = cache_dir if mode == "warm" else ""
+            rows += [measure(args.policy, s, w, args.split, cache) for s in args.suites for w in args.workers]
     print(
-        f"\n{os.cpu_count()} cores\n| suite | policies | workers | episodes | simulated [s] | wall [s] | x real time "
-        "per core | speed-up over 1 worker |\n|---|---|---|---|---|---|---|---|"
+        f"\n{os.cpu_count()} cores\n| suite | policies | workers | compile cache | episodes | simulated [s] | wall [s] "
+        "| x real time per core | speed-up over 1 worker |\n|---|---|---|---|---|---|---|---|---|"
     )
     for r in rows:
-        one = next((o for o in rows if o["suite"] == r["suite"] and o["workers"] == 1), None)
+        like = [o for o in rows if o["suite"] == r["suite"] and o["compile_cache"] == r["compile_cache"]]
+        one = next((o for o in like if o["workers"] == 1), None)
         speedup = f"{one['wall_s'] / r['wall_s']:.2f}x" if one else "-"
         print(
-            f"| {r['suite']} | {r['policies']} | {r['workers']} | {r['episodes']} | {r['simulated_s']} | {r['wall_s']} "
-            f"| {r['x_real_time_per_core']} | {speedup} |"
+            f"| {r['suite']} | {r['policies']} | {r['workers']} | {r['compile_cache']} | {r['episodes']} "
+            f"| {r['simulated_s']} | {r['wall_s']} | {r['x_real_time_per_core']} | {speedup} |"
         )
 
 

@@ -58,6 +58,22 @@ class EvalRun:
     one control step; e.g. 0 10 20): how close it is to the delays a real robot has."""
     also_mjx: bool = False
     """Also roll the same episodes out in MJX on CPU (the training simulator) and report the sim-to-sim gap."""
+    compile_cache: str = "~/.cache/lbc-quadruped/jax"
+    """Keep the compiled policy, map and randomization programs here for later runs, shared by the workers (JAX's
+    persistent cache; the same programs, so the same results); '' compiles afresh in every process."""
+
+
+def use_compile_cache(path: str) -> None:
+    """JAX's persistent compilation cache at `path` for this process and the workers it starts (they inherit the
+    environment), unless JAX_COMPILATION_CACHE_DIR already names one; '' leaves it off."""
+    if not path or "JAX_COMPILATION_CACHE_DIR" in os.environ:
+        return
+    import jax
+
+    path = str(pathlib.Path(path).expanduser())
+    os.environ.update(JAX_COMPILATION_CACHE_DIR=path, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
 
 
 def episodes_for(run: EvalRun, cfg: EnvConfig) -> tuple[EnvConfig, list[Episode]]:
@@ -98,6 +114,7 @@ def evaluate(
     """Evaluate every named policy on the same episodes and write the reports; print the table of rows unless
     `table` is False. Returns the rows (policy x terrain x level), the report paths and one total per policy
     (for report.print_summary)."""
+    use_compile_cache(run.compile_cache)
     cfg, episodes = episodes_for(run, cfg)
     for ms in run.latency_ms:  # before any episode runs (a bad value is a one-line error)
         latency_steps(cfg, ms / 1e3)
