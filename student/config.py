@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from common.errors import check, check_range
+from common.sharding import Distributed
 from envs.config import EnvConfig
 
 Mode = Literal["dagger", "bc"]
@@ -115,6 +116,12 @@ class StudentRun:
     buffers save only their metadata and a resumed run starts aggregating anew."""
     smoke: bool = False
     """A tiny preset that runs end to end on a CPU in 1-2 minutes (overrides sizes)."""
+    devices: int = 1
+    """Devices to split the rollouts' envs and the frame buffer over (0: every device, of every host); num_envs is
+    the global count and must be a multiple of it. The same seed gives the same run on any device count (up to
+    float rounding)."""
+    distributed: Distributed = field(default_factory=Distributed)
+    """Several hosts: one process each (see common/sharding.py)."""
 
 
 def smoke(run: StudentRun) -> StudentRun:
@@ -164,6 +171,7 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
         check(getattr(d, name) in allowed, f"dagger.{name}", f"must be one of {allowed}, got {getattr(d, name)!r}")
     check(0.0 <= d.beta_p <= 1.0, "dagger.beta_p", f"beta must be in [0, 1] (e.g. 0.5), got {d.beta_p}")
     check(run.num_envs >= 1, "num_envs", f"must be a positive integer, got {run.num_envs}")
+    check(run.devices >= 0, "devices", f"must be >= 0 (0: every device), got {run.devices}")
     positive = ("rollout_length", "iterations", "minibatch_size", "eval_envs", "eval_steps", "score_batch")
     for name in positive:
         value = getattr(d, name)

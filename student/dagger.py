@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import flax.struct
 import jax
@@ -83,7 +84,11 @@ def module_labels(weights: dict) -> dict:
     return {"params": {name: jax.tree.map(lambda _, n=name: n, sub) for name, sub in weights["params"].items()}}
 
 
-def make_dagger(env: envs.Go1Env, teacher: Teacher, run: StudentRun) -> DaggerFns:
+def make_dagger(
+    env: envs.Go1Env, teacher: Teacher, run: StudentRun, layout: Callable[[Any, int], Any] = lambda tree, n: tree
+) -> DaggerFns:
+    """`layout(tree, n)` lays out arrays whose leading axis has n rows inside the programs (common/sharding.py
+    `constrain` over several devices: a fit's minibatch and the task rollout's envs split over them)."""
     d, n = run.dagger, run.network
     h, proprio = n.history_len, env.obs_sizes["proprio"]
     net = networks.make_network(n, teacher.run.network, env.action_size)
@@ -183,7 +188,7 @@ def make_dagger(env: envs.Go1Env, teacher: Teacher, run: StudentRun) -> DaggerFn
 
         def sgd(carry: tuple, k: jax.Array):
             weights, opt_state = carry
-            w, a, z = buffer_lib.sample(data, k, d.minibatch_size, h)
+            w, a, z = layout(buffer_lib.sample(data, k, d.minibatch_size, h), d.minibatch_size)
             (loss, (loss_a, loss_z)), grads = jax.value_and_grad(loss_fn, has_aux=True)(weights, w, a, z)
             updates, opt_state = optimizer.update(grads, opt_state, weights)
             return (optax.apply_updates(weights, updates), opt_state), (loss, loss_a, loss_z)
@@ -201,7 +206,7 @@ def make_dagger(env: envs.Go1Env, teacher: Teacher, run: StudentRun) -> DaggerFn
 
     def task_rollout(params: networks.StudentParams, key: jax.Array) -> dict[str, jax.Array]:
         """The student alone (deterministic) from fixed initial states: the task metrics that pick the best."""
-        rs = fresh_rollout(key, d.eval_envs)
+        rs = layout(fresh_rollout(key, d.eval_envs), d.eval_envs)
 
         def body(carry: RolloutState, _: None):
             action, _ = apply(params, carry.history)

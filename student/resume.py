@@ -27,7 +27,7 @@ from student.dagger import FitState, RolloutState
 # Fields a resumed run may change besides its directory and the buffer-size limit. The run may be extended,
 # except under the linear beta schedule, whose slope the iteration count sets.
 EXTENDABLE = ("dagger.score_batch", "dagger.iterations")
-IGNORED = ("resume", "run_dir", "save_buffer_mb")
+IGNORED = ("resume", "run_dir", "save_buffer_mb", "devices", "distributed")  # (layout only: the same computation)
 
 
 @dataclass

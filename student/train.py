@@ -20,13 +20,23 @@ import jax.numpy as jnp
 
 import envs
 from common import checkpoint as io
-from common import trees
+from common import sharding, trees
 from common.errors import CheckpointError
 from common.metrics import write_csv
 from student import buffer as buffer_lib
 from student import checkpoint, networks, report, resume
 from student.config import StudentRun, beta, rollout_env_config, smoke, validate
-from student.dagger import FALLS, LOSS_FRAMES, SCORE, DaggerFns, check_teacher_matches_env, make_dagger, segment_buffer
+from student.dagger import (
+    FALLS,
+    LOSS_FRAMES,
+    SCORE,
+    DaggerFns,
+    FitState,
+    RolloutState,
+    check_teacher_matches_env,
+    make_dagger,
+    segment_buffer,
+)
 from teacher import Teacher, load_teacher
 from teacher.config import TeacherRun
 
@@ -46,16 +56,34 @@ class Programs:
     finite: Callable
     new_buffers: Callable[[], tuple[buffer_lib.Buffer, buffer_lib.Buffer]]  # (D, held-out), empty
     on_frames: int  # frames behind the on-policy loss
+    place: Callable  # (fit state, rollout state, D, held-out) -> the same, laid out on the devices (a resumed run)
 
 
-def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size: int) -> Programs:
+def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size: int, devices: int = 1) -> Programs:
+    """The loop's programs; with several devices, the rollouts' envs and the buffers' segments are split over
+    them (common/sharding.py) and the parameters replicated, the same functions computing the same global batch."""
     d, h, proprio = cfg.dagger, cfg.network.history_len, env.obs_sizes["proprio"]
     capacity = max(1, d.buffer_frames // d.rollout_length)
+    mesh = sharding.make_mesh(devices) if devices > 1 else None
+    by_env = lambda tree: sharding.constrain(mesh, tree, cfg.num_envs)  # noqa: E731
+    by_segment = lambda tree: sharding.constrain(mesh, tree, None)  # noqa: E731  (a buffer's capacity)
+    shared = lambda tree: sharding.constrain(mesh, tree, 0)  # noqa: E731  (replicated)
 
     def new_buffers() -> tuple[buffer_lib.Buffer, buffer_lib.Buffer]:
         """The empty aggregation buffer D and the held-out one (a quarter of D's capacity)."""
         new = lambda c: buffer_lib.empty(c, h, d.rollout_length, proprio, env.action_size, latent_size)  # noqa: E731
-        return new(capacity), new(max(1, capacity // 4))
+        return sharding.place(mesh, (new(capacity), new(max(1, capacity // 4))), None)
+
+    def init(key: jax.Array) -> tuple[FitState, RolloutState]:
+        fs, rs = fns.init(key)
+        return shared(fs), by_env(rs)
+
+    def collect(*args: Any) -> tuple[RolloutState, buffer_lib.Segments, dict[str, jax.Array]]:
+        rs, segments, metrics = fns.collect(*args)
+        return by_env(rs), by_env(segments), shared(metrics)
+
+    def fit(*args: Any) -> tuple[FitState, dict[str, jax.Array]]:
+        return shared(fns.fit(*args))
 
     # Every iterate is scored, score_batch of them in one rollout: their envs step side by side (a GPU runs
     # 8 x 512 envs in far less than 8 times the time of 512; the rollout is 64% of an iteration unbatched).
@@ -63,10 +91,10 @@ def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size
         return jax.vmap(fns.task_rollout, in_axes=(0, None))(trees.stack(params), k)
 
     return Programs(
-        init=jax.jit(fns.init),
-        collect=jax.jit(fns.collect),
-        fit=jax.jit(fns.fit),
-        add=jax.jit(lambda b, s, k: buffer_lib.add(b, s, k, d.reservoir)),
+        init=jax.jit(init),
+        collect=jax.jit(collect),
+        fit=jax.jit(fit),
+        add=jax.jit(lambda b, s, k: by_segment(buffer_lib.add(b, s, k, d.reservoir))),
         loss_on=jax.jit(fns.dataset_loss, static_argnums=3),
         task=jax.jit(task_rollout),
         split=jax.jit(fns.split),
@@ -74,6 +102,11 @@ def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size
         finite=jax.jit(trees.all_finite),
         new_buffers=new_buffers,
         on_frames=min(LOSS_FRAMES, fns.n_train * d.rollout_length),
+        place=lambda fs, rs, data, hold: (
+            sharding.place(mesh, fs, 0),
+            sharding.place(mesh, rs, cfg.num_envs),
+            *sharding.place(mesh, (data, hold), None),
+        ),
     )
 
 
@@ -161,9 +194,12 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     if not cfg.resume:
         io.require_new_run(pathlib.Path(cfg.run_dir), ("resume.json", "iterate_*"))
     run_dir = io.make_run_dir(cfg.run_dir)
+    sharding.initialize(cfg.distributed)
+    devices = sharding.device_count(cfg.devices, cfg.num_envs)
     env = envs.Go1Env(rollout_env_config(teacher.run.env, d))
-    fns = make_dagger(env, teacher, cfg)
-    progs = make_programs(fns, cfg, env, teacher.run.network.latent_size)
+    mesh = sharding.make_mesh(devices) if devices > 1 else None
+    fns = make_dagger(env, teacher, cfg, lambda tree, n: sharding.constrain(mesh, tree, n))
+    progs = make_programs(fns, cfg, env, teacher.run.network.latent_size, devices)
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
@@ -178,7 +214,10 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     if cfg.resume:
         fresh = resume.Resumed(0, fs, rs, data, holdout, key, rows, regret_sets)
         state = resume.load(cfg, run_dir, env, fresh)
-        start, fs, rs, data, holdout = state.iteration + 1, state.fit, state.rollout, state.data, state.holdout
+        start = state.iteration + 1
+        fs, rs, data, holdout = progs.place(
+            state.fit, state.rollout, state.data, state.holdout
+        )  # on this run's devices
         key, rows, regret_sets = state.key, state.rows, state.regret_sets
         for stale in io.set_aside_after(run_dir, "iterate_", start):
             print(f"moved {stale.name} to {stale.parent}: it is newer than the resume point (iterate {start})")

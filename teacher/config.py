@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import envs
 from common.errors import check
+from common.sharding import Distributed
 from envs.config import EnvConfig
 
 
@@ -94,6 +95,11 @@ class TeacherRun:
     """Log metrics every this many updates."""
     smoke: bool = False
     """A tiny preset that runs end to end on a CPU in 1-2 minutes (overrides sizes)."""
+    devices: int = 1
+    """Devices to split the env batch over (0: every device, of every host); num_envs is the global count and
+    must be a multiple of it. The same seed gives the same run on any device count (up to float rounding)."""
+    distributed: Distributed = field(default_factory=Distributed)
+    """Several hosts: one process each (see common/sharding.py)."""
 
     @property
     def batch_size(self) -> int:
@@ -155,4 +161,5 @@ def validate(run: TeacherRun) -> TeacherRun:
     check(run.checkpoint_every >= 1, "checkpoint_every", f"must be >= 1 (e.g. 50), got {run.checkpoint_every}")
     check(run.log_every >= 1, "log_every", f"must be >= 1 (e.g. 5), got {run.log_every}")
     check(run.max_minutes >= 0, "max_minutes", f"must be >= 0, got {run.max_minutes}")
+    check(run.devices >= 0, "devices", f"must be >= 0 (0: every device), got {run.devices}")
     return run

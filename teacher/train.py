@@ -9,13 +9,14 @@ import json
 import math
 import pathlib
 import time
+from collections.abc import Callable
 from typing import Any
 
 import jax
 
 import envs
 from common import checkpoint as io
-from common import configio
+from common import configio, sharding
 from common.errors import CheckpointError
 from common.metrics import MetricsLog
 from envs import curriculum, observations
@@ -25,7 +26,10 @@ from teacher.ppo import TrainState, make_train
 
 # Fields a resumed run may change: how long it runs, where it lives and how often it logs; nothing that
 # changes what an update computes.
-RESUMABLE_CHANGES = ("resume", "max_minutes", "total_steps", "run_dir", "log_every", "checkpoint_every")
+# The device count and hosts change only how the same update is laid out.
+RESUMABLE_CHANGES = (
+    "resume", "max_minutes", "total_steps", "run_dir", "log_every", "checkpoint_every", "devices", "distributed"
+)  # fmt: skip
 
 
 def resolve(run: TeacherRun) -> TeacherRun:
@@ -57,23 +61,44 @@ def _resume_template(ts: TrainState, env_state: envs.State, env: envs.Go1Env) ->
     return {"train_state": ts, "env_state": env.essential_state(env_state), "key": jax.random.PRNGKey(0)}
 
 
+def jitted(init: Callable, update: Callable, num_envs: int, devices: int) -> tuple[Callable, Callable, Callable]:
+    """`init` and `update` jitted with the env batch split over `devices` devices (1: unsharded, as always), and
+    `place(train_state, env_state)`, which lays a restored or edited pair out as they expect it."""
+    if devices == 1:
+        return jax.jit(init), jax.jit(update, donate_argnums=(0, 1)), lambda ts, es: (ts, es)
+    mesh = sharding.make_mesh(devices)
+    key = jax.random.PRNGKey(0)
+    ts, es = jax.eval_shape(init, key)
+    metrics = jax.eval_shape(update, ts, es, key)[2]
+    ts_s, es_s, key_s = (
+        sharding.replicated(mesh, ts),
+        sharding.by_env(mesh, es, num_envs),
+        sharding.replicated(mesh, key),
+    )
+    init_jit = jax.jit(init, in_shardings=(key_s,), out_shardings=(ts_s, es_s))
+    out = (ts_s, es_s, sharding.replicated(mesh, metrics))
+    update_jit = jax.jit(update, in_shardings=(ts_s, es_s, key_s), out_shardings=out, donate_argnums=(0, 1))
+    return init_jit, update_jit, lambda t, e: (jax.device_put(t, ts_s), jax.device_put(e, es_s))
+
+
 def run(cfg: TeacherRun) -> pathlib.Path:
     """Train a teacher; returns the final checkpoint's path. NOT a pure function."""
     cfg = resolve(cfg)
     run_dir = io.make_run_dir(cfg.run_dir)
     if not cfg.resume:
         io.require_new_run(run_dir, ("LATEST", "checkpoint_*"))
+    sharding.initialize(cfg.distributed)
+    devices, writer = sharding.device_count(cfg.devices, cfg.num_envs), sharding.is_writer()
     env = envs.Go1Env(cfg.env)
     init, update = make_train(env, cfg)
-    init_jit = jax.jit(init)
-    update_jit = jax.jit(update, donate_argnums=(0, 1))
+    init_jit, update_jit, place = jitted(init, update, cfg.num_envs, devices)
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
     t_start = time.perf_counter()
     ts, env_state = init_jit(k_init)
     if cfg.init_from and not cfg.resume:
-        ts = ts.replace(params=initial_params(cfg))
+        ts, env_state = place(ts.replace(params=initial_params(cfg)), env_state)
     start_updates, wall_offset = 0, 0.0
     if cfg.resume:
         ckpt = io.latest(run_dir)
@@ -88,7 +113,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             )
         saved = checkpoint.read_resume(ckpt, _resume_template(ts, env_state, env))
         ts, key = saved["train_state"], saved["key"]
-        env_state = jax.jit(env.restore_state)(saved["env_state"])
+        ts, env_state = place(ts, jax.jit(env.restore_state)(saved["env_state"]))  # on this run's devices
         start_updates = int(ts.updates)
         wall_offset = float(json.loads((ckpt / "metrics.json").read_text()).get("wall_clock_s", 0.0))
         for stale in io.set_aside_after(run_dir, "checkpoint_", start_updates):
@@ -96,7 +121,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         print(f"resumed from {ckpt} at update {start_updates} ({start_updates * cfg.batch_size:,} env steps)")
 
     start_steps = start_updates * cfg.batch_size
-    log = MetricsLog(run_dir, cfg.resume, last_update=start_updates, last_steps=start_steps)
+    log = MetricsLog(run_dir, cfg.resume, last_update=start_updates, last_steps=start_steps) if writer else None
     from tqdm import tqdm
 
     bar = tqdm(total=cfg.num_updates, initial=start_updates, desc="teacher", unit="update")
@@ -111,7 +136,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
             jax.block_until_ready(metrics)
             first_update_s = time.perf_counter() - t_start
         done_updates = i + 1
-        if not float(metrics["finite"]):  # one scalar per update: cheap next to a rollout
+        if not float(sharding.host(metrics["finite"])):  # one scalar per update: cheap next to a rollout
             bar.close()
             raise SystemExit(
                 f"NaN or inf in the loss or parameters at update {done_updates}; stopped without saving it. "
@@ -121,13 +146,12 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         out_of_time = cfg.max_minutes > 0 and (time.perf_counter() - t_start) / 60 >= cfg.max_minutes
         save = done_updates % cfg.checkpoint_every == 0 or is_last or out_of_time
         if done_updates % cfg.log_every == 0 or save:  # a checkpoint's metrics.json is its own update's row
-            metrics = jax.device_get(metrics)
+            metrics = sharding.host(metrics)
             now, steps = time.perf_counter(), done_updates * cfg.batch_size
             sps = (steps - last_log_steps) / max(now - last_log_time, 1e-9)
             last_log_time, last_log_steps = now, steps
-            levels = curriculum.summary(
-                env_state.info["terrain_type"], env_state.info["terrain_level"], cfg.env.terrain.num_levels
-            )
+            terrain = sharding.host((env_state.info["terrain_type"], env_state.info["terrain_level"]))
+            levels = curriculum.summary(*terrain, cfg.env.terrain.num_levels)
             summary = {
                 "env_steps": steps,
                 "update": done_updates,
@@ -142,7 +166,8 @@ def run(cfg: TeacherRun) -> pathlib.Path:
                     f"non-finite training metrics at update {done_updates} ({', '.join(bad[:5])}); the last good "
                     f"checkpoint is {ckpt_path}"
                 )
-            log.write(summary)
+            if log is not None:
+                log.write(summary)
             bar.set_postfix(
                 sps=f"{sps:,.0f}",
                 reward=f"{summary['episode/return']:.2f}",
@@ -151,7 +176,9 @@ def run(cfg: TeacherRun) -> pathlib.Path:
         bar.update(1)
         if save:
             try:
-                ckpt_path = save_checkpoint(run_dir, cfg, ts, env_state, env, key, summary, first_update_s)
+                state = sharding.host((ts, env_state)) if jax.process_count() > 1 else (ts, env_state)
+                if writer:
+                    ckpt_path = save_checkpoint(run_dir, cfg, *state, env, key, summary, first_update_s)
             except OSError as e:
                 bar.close()
                 raise SystemExit(

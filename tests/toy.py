@@ -12,6 +12,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+import envs
 from envs.go1_env import State
 
 
@@ -23,6 +24,7 @@ class ToyEnv:
         self._action_size = action_size
         self.episode_steps = episode_steps
         self.obs_sizes = {"proprio": proprio_size, "privileged": proprio_size + action_size}
+        self.cfg = envs.smoke()  # (DAgger's task rollout reads its control period)
 
     @property
     def action_size(self) -> int:
@@ -48,7 +50,14 @@ class ToyEnv:
             "terminal_obs": obs,
         }
         zero = jnp.float32(0.0)
-        return State(data=jnp.zeros(()), obs=obs, reward=zero, done=zero, metrics={"episode/return": zero}, info=info)
+        return State(
+            data=jnp.zeros(()),
+            obs=obs,
+            reward=zero,
+            done=zero,
+            metrics={"episode/return": zero, "episode/fell": zero},
+            info=info,
+        )
 
     def step(self, state: State, action: jax.Array) -> State:
         info = state.info
@@ -72,6 +81,6 @@ class ToyEnv:
             obs=next_obs,
             reward=reward,
             done=done.astype(jnp.float32),
-            metrics={"episode/return": reward},
+            metrics={"episode/return": reward, "episode/fell": jnp.float32(0.0)},
             info=next_info,
         )
