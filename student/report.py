@@ -12,6 +12,7 @@ import jax
 import numpy as np
 
 from common import checkpoint as io
+from common import sharding
 from student import buffer as buffer_lib
 from student import checkpoint, no_regret
 from student.config import StudentRun
@@ -40,7 +41,7 @@ def loss_matrix(
     params: list[Any], regret_sets: list[buffer_lib.Buffer], loss_on: Callable, key: jax.Array, n_frames: int
 ) -> np.ndarray:
     """L[i, j]: iterate j (1..N+1) on D_i's held-out sample (i = 1..N)."""
-    return np.array([[float(loss_on(p, s, key, n_frames)) for p in params] for s in regret_sets])
+    return np.array([[float(sharding.host(loss_on(p, s, key, n_frames))) for p in params] for s in regret_sets])
 
 
 def finish(
@@ -50,11 +51,15 @@ def finish(
     rows: list[dict[str, Any]],
     regret_sets: list[buffer_lib.Buffer],
     loss_on: Callable,
+    write: bool = True,
 ) -> dict[str, Any]:
-    """best/ and final/ (copies of their iterates), the loss matrix and its regret curve, summary.json, the plot."""
+    """best/ and final/ (copies of their iterates), the loss matrix and its regret curve, summary.json, the plot
+    (`write` False: a multi-host run's other processes take part in the loss matrix and write nothing; run_dir
+    must then be on a filesystem every host sees)."""
     best = best_iterate(rows)  # row k scores iterate k + 1 (row 0: the initial student)
     for name, j in (("best", int(best["iterate"])), ("final", int(rows[-1]["iterate"]))):
-        io.replace_dir(checkpoint.iterate_dir(run_dir, j), run_dir / name)
+        if write:
+            io.replace_dir(checkpoint.iterate_dir(run_dir, j), run_dir / name)
     params = checkpoint.load_iterates(run_dir, cfg, teacher_run, range(1, len(rows) + 1))
     n_frames = min(8192, cfg.dagger.regret_segments * cfg.dagger.rollout_length)
     matrix = loss_matrix(params, regret_sets, loss_on, jax.random.PRNGKey(cfg.seed + 1), n_frames)
@@ -69,8 +74,9 @@ def finish(
         "loss_matrix": matrix.tolist(),
         **{k: v.tolist() for k, v in regret.items()},
     }
-    (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
-    plot(run_dir, rows, regret)
+    if write:
+        (run_dir / "summary.json").write_text(json.dumps(summary, indent=1, default=float))
+        plot(run_dir, rows, regret)
     print(json.dumps({k: summary[k] for k in ("mode", "best_iterate", "best_score", "env_steps")}, indent=1))
     return summary
 

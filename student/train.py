@@ -155,7 +155,7 @@ def score_pending(
         batch = pending[start : start + score_batch]
         params = [p for _, p in batch]
         params += params[-1:] * (score_batch - len(params))
-        metrics = jax.device_get(progs.task(params, eval_key))
+        metrics = sharding.host(progs.task(params, eval_key))
         scored += [(r, floats({k: v[b] for k, v in metrics.items()})) for b, (r, _) in enumerate(batch)]
     return scored
 
@@ -171,7 +171,7 @@ def record_scores(
     for r, metrics in scored:
         rows[r].update(metrics)
         j = int(rows[r]["iterate"])
-        if checkpoint.iterate_dir(run_dir, j).is_dir():  # (else it is this iteration's, saved after)
+        if sharding.is_writer() and checkpoint.iterate_dir(run_dir, j).is_dir():  # (else saved after, with it)
             checkpoint.save_iterate(run_dir, j, cfg, teacher_run, None, rows[r])
 
 
@@ -195,7 +195,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         io.require_new_run(pathlib.Path(cfg.run_dir), ("resume.json", "iterate_*"))
     run_dir = io.make_run_dir(cfg.run_dir)
     sharding.initialize(cfg.distributed)
-    devices = sharding.device_count(cfg.devices, cfg.num_envs)
+    devices, writer = sharding.device_count(cfg.devices, cfg.num_envs), sharding.is_writer()
     env = envs.Go1Env(rollout_env_config(teacher.run.env, d))
     mesh = sharding.make_mesh(devices) if devices > 1 else None
     fns = make_dagger(env, teacher, cfg, lambda tree, n: sharding.constrain(mesh, tree, n))
@@ -227,7 +227,8 @@ def run(cfg: StudentRun) -> dict[str, Any]:
 
     if start == 1:
         rows.append({"iteration": 0, "iterate": 1, "time/compile_s": compile_s})
-        checkpoint.save_iterate(run_dir, 1, cfg, teacher.run, fs.params, rows[-1])
+        if writer:
+            checkpoint.save_iterate(run_dir, 1, cfg, teacher.run, fs.params, rows[-1])
         pending.append((0, fs.params))
     clock_offset = rows[-1].get("wall_clock_s", 0.0)  # a resumed run's clock goes on from where it stopped
 
@@ -275,7 +276,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
             **fit_metrics,
             **roll,
         }
-        row = {**floats(jax.device_get(row)), **rows[-1]}
+        row = {**floats(sharding.host(row)), **rows[-1]}
         finite = all(math.isfinite(v) for k, v in row.items() if k.startswith("loss")) and bool(progs.finite(fs.params))
         if not finite:
             raise SystemExit(
@@ -285,14 +286,18 @@ def run(cfg: StudentRun) -> dict[str, Any]:
             )
         rows[-1] = row
         try:
-            checkpoint.save_iterate(run_dir, i + 1, cfg, teacher.run, fs.params, row)
-            resume.save(run_dir, i, cfg, resume.Resumed(i, fs, rs, data, holdout, key, rows, regret_sets), env)
+            state = (fs, rs, data, holdout, key, regret_sets)
+            state = sharding.host(state) if jax.process_count() > 1 else state  # (all processes gather)
+            if writer:
+                checkpoint.save_iterate(run_dir, i + 1, cfg, teacher.run, state[0].params, row)
+                resume.save(run_dir, i, cfg, resume.Resumed(i, *state[:5], rows, state[5]), env)
         except OSError as e:
             raise SystemExit(
                 f"could not write iterate {i + 1} in {run_dir} ({e.strerror or e}); iterate {i} and its resume "
                 f"state are intact. Free space or fix permissions, then rerun with --resume"
             ) from None
-        write_csv(run_dir / "metrics.csv", rows)
+        if writer:
+            write_csv(run_dir / "metrics.csv", rows)
         last_scored = next((r for r in reversed(rows) if SCORE in r), {})
         bar.set_postfix(
             loss=f"{row['loss/train']:.4f}",
@@ -303,8 +308,9 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     bar.close()
     if pending:  # a resumed run with no iteration left to run
         record_scores(rows, score_pending(progs, pending, eval_key, d.score_batch), run_dir, cfg, teacher.run)
-        write_csv(run_dir / "metrics.csv", rows)
-    return report.finish(run_dir, cfg, teacher.run, rows, regret_sets, progs.loss_on)
+        if writer:
+            write_csv(run_dir / "metrics.csv", rows)
+    return report.finish(run_dir, cfg, teacher.run, rows, regret_sets, progs.loss_on, write=writer)
 
 
 def floats(tree: dict[str, Any]) -> dict[str, float]:
