@@ -21,8 +21,13 @@ def _max_diff(a, b) -> tuple[float, float]:
 
 
 def teacher() -> dict:
-    """Two PPO updates of the toy task on 1 device and on 4 (same seed, same global batch of 64 envs), a third
-    on 1 device from the 4-device state, and the device-count errors."""
+    """Two PPO updates of the toy task on 1 device and on 4 (same seed, same global batch of 64 envs); the 4-device
+    state written to a resume file, read back and updated on 1 device against the 1-device run's third update;
+    the device-count errors."""
+    import pathlib
+    import tempfile
+
+    from common import checkpoint as io
     from common import sharding
     from common.errors import ConfigError
     from teacher.ppo import make_train
@@ -31,27 +36,26 @@ def teacher() -> dict:
 
     run = toy_run()
     init, update = make_train(ToyEnv(), run)
+    programs = {devices: jitted(init, update, run.num_envs, devices) for devices in (1, 4)}
     out = {}
-    for devices in (1, 4):
-        init_jit, update_jit, place = jitted(init, update, run.num_envs, devices)
+    for devices, (init_jit, update_jit, _) in programs.items():
         ts, es = init_jit(jax.random.PRNGKey(3))
         for i in range(2):
             ts, es, metrics = update_jit(ts, es, jax.random.PRNGKey(10 + i))
-        leaf = es.info["target"]
-        out[devices] = (jax.device_get(ts.params), jax.device_get(es.obs), float(metrics["loss/policy"]))
-        out[f"shards_{devices}"] = len({s.device for s in leaf.addressable_shards if s.data.shape[0] < run.num_envs})
-        # a 4-device state resumed on 1 device: placed there and updated, it matches the 1-device run's next update
-        if devices == 4:
-            host = jax.device_get((ts, es))
-            _, update_1, place_1 = jitted(init, update, run.num_envs, 1)
-            resumed = update_1(*place_1(*host), jax.random.PRNGKey(12))[0]
-    _, update_1, _ = jitted(init, update, run.num_envs, 1)
-    ts1, es1 = jitted(init, update, run.num_envs, 1)[0](jax.random.PRNGKey(3))
-    for i in range(3):
-        ts1, es1, _ = update_1(ts1, es1, jax.random.PRNGKey(10 + i))
+        out[devices] = (jax.device_get(ts.params), jax.device_get(es.obs), (ts, es))
+    target = es.info["target"]
+    shards = len({s.device for s in target.addressable_shards if s.data.shape[0] < run.num_envs})
+    _, update_1, place_1 = programs[1]
+    third = update_1(*out[1][2], jax.random.PRNGKey(12))[0]
+    with tempfile.TemporaryDirectory() as d:  # what a checkpoint's resume.msgpack holds, read on 1 device
+        path = pathlib.Path(d) / "resume.msgpack"
+        io.atomic_write(path, io.to_msgpack({"ts": out[4][2][0], "es": out[4][2][1]}))
+        template = jax.eval_shape(init, jax.random.PRNGKey(0))
+        saved = io.read_msgpack(path, {"ts": template[0], "es": template[1]}, "test")
+    resumed = update_1(*place_1(saved["ts"], saved["es"]), jax.random.PRNGKey(12))[0]
     params_diff, params_scale = _max_diff(out[1][0], out[4][0])
     obs_diff, _ = _max_diff(out[1][1], out[4][1])
-    resumed_diff, _ = _max_diff(jax.device_get(ts1.params), jax.device_get(resumed.params))
+    resumed_diff, _ = _max_diff(jax.device_get(third.params), jax.device_get(resumed.params))
     errors = []
     for devices, num_envs in ((3, 64), (5, 64), (0, 64)):
         try:
@@ -64,8 +68,7 @@ def teacher() -> dict:
         "params_scale": params_scale,
         "obs_diff": obs_diff,
         "resumed_diff": resumed_diff,
-        "shards": out["shards_4"],
-        "loss": [out[1][2], out[4][2]],
+        "shards": shards,
     }
 
 
@@ -90,11 +93,11 @@ def student() -> dict:
     )
     run = smoke(StudentRun())
     run = StudentRun(num_envs=64, dagger=run.dagger, network=run.network)
-    out = {}
+    out, programs = {}, {}
     for devices in (1, 4):
         mesh = sharding.make_mesh(devices) if devices > 1 else None
         fns = make_dagger(env, teacher, run, lambda tree, n, mesh=mesh: sharding.constrain(mesh, tree, n))
-        progs = make_programs(fns, run, env, trun.network.latent_size, devices)
+        programs[devices] = progs = make_programs(fns, run, env, trun.network.latent_size, devices)
         fs, rs = progs.init(jax.random.PRNGKey(5))
         data, hold = progs.new_buffers()
         rs, segments, _ = progs.collect(fs.params, rs, jax.random.PRNGKey(6), np.float32(0.5))
@@ -105,7 +108,7 @@ def student() -> dict:
         if devices == 4:
             out["shards"] = len(data.data.frames.addressable_shards)
             out["split"] = data.data.frames.addressable_shards[0].data.shape[0] < data.data.frames.shape[0]
-            one = make_programs(make_dagger(env, teacher, run), run, env, trun.network.latent_size, 1)
+            one = programs[1]
             fs1, rs1, data1, _ = one.place(*jax.device_get((fs, rs, data, hold)))
             resumed = one.fit(fs1, data1, jax.random.PRNGKey(9))[0]
             again = progs.fit(fs, data, jax.random.PRNGKey(9))[0]
@@ -124,4 +127,4 @@ def student() -> dict:
 
 
 if __name__ == "__main__":
-    print(json.dumps({"teacher": teacher, "student": student}[sys.argv[1]]()))
+    print(json.dumps({name: {"teacher": teacher, "student": student}[name]() for name in sys.argv[1:]}))

@@ -1,7 +1,7 @@
 """Data parallelism over devices (common/sharding.py) on 4 virtual CPU devices: PPO updates and a DAgger iteration
 give the 1-device run's parameters (float rounding apart: the gradient sums' order changes), states saved on 4
-devices resume on 1, a bad device count is a one-line error; `train.py teacher --devices 4` trains the real env
-and resumes on one device."""
+devices resume on 1, a bad device count is a one-line error. (`train.py teacher --smoke --devices 4` on the MJX
+env, then `--resume` on one device, was run by hand: ~80 s of compiling each, too long for CI.)"""
 
 from __future__ import annotations
 
@@ -20,9 +20,11 @@ FOUR = {"XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platf
 TOLERANCE = 1e-5
 
 
-def on_four_devices(check: str) -> dict:
+@pytest.fixture(scope="module")
+def four_devices() -> dict:
+    """Both checks in one subprocess with 4 virtual CPU devices (one start-up, ~1.5 min on 2 cores)."""
     out = subprocess.run(
-        [sys.executable, "-m", "tests.parallel.devices", check], cwd=ROOT, env={**os.environ, **FOUR},
+        [sys.executable, "-m", "tests.parallel.devices", "teacher", "student"], cwd=ROOT, env={**os.environ, **FOUR},
         capture_output=True, text=True, timeout=900,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-3000:]
@@ -30,34 +32,21 @@ def on_four_devices(check: str) -> dict:
 
 
 @pytest.mark.slow
-def test_ppo_updates_are_the_same_on_1_and_4_devices() -> None:
-    r = on_four_devices("teacher")
+def test_ppo_updates_are_the_same_on_1_and_4_devices(four_devices) -> None:
+    r = four_devices["teacher"]
     assert r["shards"] == 4  # the env batch really is split
     assert r["obs_diff"] == 0.0  # every env's random stream is keyed by its global index
     assert r["params_diff"] < TOLERANCE and r["params_scale"] > 1.0, r
-    assert r["resumed_diff"] < TOLERANCE, r  # a 4-device state continued on 1 device
+    assert r["resumed_diff"] < TOLERANCE, r  # a 4-device state saved, read back and continued on 1 device
     assert r["errors"][0] == "devices: 3 devices do not divide num_envs 64; use a multiple of 3 envs"
     assert r["errors"][1].startswith("devices: 5 asked for, 4 CPU device(s) here")
     assert r["errors"][2] == "4"  # 0: every device
 
 
 @pytest.mark.slow
-def test_a_dagger_iteration_is_the_same_on_1_and_4_devices() -> None:
-    r = on_four_devices("student")
+def test_a_dagger_iteration_is_the_same_on_1_and_4_devices(four_devices) -> None:
+    r = four_devices["student"]
     assert r["shards"] == 4 and r["split"]  # the frame buffer's segments are split over the devices
     assert r["history_diff"] == 0.0 and r["frames_diff"] == 0.0  # the same rollouts, the same aggregated frames
     assert r["params_diff"] < TOLERANCE, r
     assert r["resumed_diff"] < TOLERANCE, r
-
-
-@pytest.mark.slow
-def test_the_cli_trains_on_4_devices_and_resumes_on_1(tmp_path: pathlib.Path) -> None:
-    run = [sys.executable, "train.py", "teacher", "--smoke", "--run-dir", str(tmp_path / "run")]
-    four = subprocess.run([*run, "--devices", "4"], cwd=ROOT, env={**os.environ, **FOUR}, capture_output=True,
-                          text=True, timeout=900)  # fmt: skip
-    assert four.returncode == 0, four.stderr[-3000:]
-    one = subprocess.run([*run, "--resume", "--total-steps", "96"], cwd=ROOT, capture_output=True, text=True,
-                         timeout=900)  # fmt: skip
-    assert one.returncode == 0, one.stderr[-3000:]
-    assert "resumed from" in one.stdout and "at update 2" in one.stdout
-    assert (tmp_path / "run" / "checkpoint_000003" / "params.msgpack").is_file()
