@@ -1,8 +1,9 @@
 """Distillers side by side from one teacher at one env-step budget, same process and card: rsl_rl's Distillation
-(MLP and LSTM students, Isaac Lab's defaults), brax's agents/bc (its MLP student, its defaults) and this project's
-DAgger and BC modes (the shipped recipe). Every rollout env is the teacher's env with DAgger's uniform levels, the
-student sees proprioception only. Each student lands in OUT_DIR/<system>/ as a checkpoint `train.py eval` scores;
-OUT_DIR/distillers.json gets env steps, wall-clock (compiling included) and samples/s per system.
+(MLP and LSTM students, Isaac Lab's defaults), brax's agents/bc (its MLP student, its defaults), this project's
+DAgger and BC modes (the shipped recipe) and the ablations of our DAgger (ABLATIONS). Every rollout env is the
+teacher's env with DAgger's uniform levels, the student sees proprioception only. Each student lands in
+OUT_DIR/<system>/ as a checkpoint `train.py eval` scores; OUT_DIR/distillers.json gets env steps, wall-clock
+(compiling included) and samples/s per system.
 
 Usage (GPU): python3 benchmarks/distillers.py --teacher checkpoints/teacher --out-dir runs/distillers
     then: python train.py eval --policy runs/distillers/* --full --split test
@@ -22,7 +23,11 @@ import time
 
 sys.path[:0] = [str(pathlib.Path(__file__).parents[1])]  # the repo root (no install needed)
 
-SYSTEMS = ("rsl_mlp", "rsl_rnn", "brax_bc", "ours_dagger", "ours_bc")
+# The ablations that explain our DAgger's difference from the peers, each one change to the shipped recipe:
+# no aggregation (the buffer holds only the newest iteration, as rsl_rl's Distillation and brax's bc), the last
+# iterate instead of the best, no history (one frame, no temporal convolutions), no latent loss.
+ABLATIONS = ("ours_no_aggregation", "ours_last_iterate", "ours_no_history", "ours_no_latent")
+SYSTEMS = ("rsl_mlp", "rsl_rnn", "brax_bc", "ours_dagger", "ours_bc", *ABLATIONS)
 
 
 def rollout_env(teacher):
@@ -91,25 +96,39 @@ def run_brax_bc(teacher, args, out: pathlib.Path) -> dict:
     return {"env_steps": steps * args.num_envs * demo_length, "wall_s": wall, "iterations": steps}
 
 
-def run_ours(mode: str, teacher_dir: str, args, out: pathlib.Path) -> dict:
-    import shutil
-
-    from student import train as student_train
-    from student.config import DaggerConfig, StudentRun
+def ours_config(system: str, teacher_dir: str, args, run_dir: pathlib.Path):
+    """The StudentRun of one of our rows: the shipped recipe (dagger or bc mode) or one of its ABLATIONS."""
+    from student.config import DaggerConfig, StudentNetworkConfig, StudentRun
 
     rollout = 16 if args.tiny else 100
     iterations = max(2, args.budget // (args.num_envs * rollout))
-    d = DaggerConfig(mode=mode, iterations=iterations, rollout_length=rollout)
+    d = DaggerConfig(mode="bc" if system == "ours_bc" else "dagger", iterations=iterations, rollout_length=rollout)
     if args.tiny:
         d = dataclasses.replace(d, eval_envs=4, eval_steps=16, minibatch_size=64, buffer_frames=20_000)
-    run_dir = out / "log" / f"ours_{mode}"
-    cfg = StudentRun(teacher=teacher_dir, num_envs=args.num_envs, dagger=d, run_dir=str(run_dir), seed=args.seed)
+    net = StudentNetworkConfig()
+    if system == "ours_no_aggregation":  # room for one iteration's training frames, the newest kept
+        d = dataclasses.replace(d, buffer_frames=args.num_envs * rollout, reservoir=False)
+    elif system == "ours_no_history":
+        net = dataclasses.replace(net, history_len=1, dilations=())
+    elif system == "ours_no_latent":
+        d = dataclasses.replace(d, latent_coef=0.0)
+    return StudentRun(teacher=teacher_dir, num_envs=args.num_envs, dagger=d, network=net, run_dir=str(run_dir),
+                      seed=args.seed)  # fmt: skip
+
+
+def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path) -> dict:
+    import shutil
+
+    from student import train as student_train
+
+    run_dir = out / "log" / system
+    cfg = ours_config(system, teacher_dir, args, run_dir)
     t0 = time.perf_counter()
     summary = student_train.run(cfg)
     wall = time.perf_counter() - t0
-    best = run_dir / ("best" if (run_dir / "best").is_dir() else "final")
-    shutil.copytree(best, out / f"ours_{mode}", dirs_exist_ok=True)
-    return {"env_steps": float(summary["env_steps"]), "wall_s": wall, "iterations": iterations}
+    pick = "final" if system == "ours_last_iterate" or not (run_dir / "best").is_dir() else "best"
+    shutil.copytree(run_dir / pick, out / system, dirs_exist_ok=True)
+    return {"env_steps": float(summary["env_steps"]), "wall_s": wall, "iterations": cfg.dagger.iterations}
 
 
 def main() -> None:
@@ -137,7 +156,7 @@ def main() -> None:
         elif system == "brax_bc":
             row = run_brax_bc(teacher, args, out)
         else:
-            row = run_ours(system.removeprefix("ours_"), args.teacher, args, out)
+            row = run_ours(system, args.teacher, args, out)
         row["samples_per_s"] = row["env_steps"] / row["wall_s"] if row["wall_s"] > 0 else math.nan
         results[system] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed}
         results_path.write_text(json.dumps(results, indent=1))  # after every system: a cut-off call keeps the rest
