@@ -5,7 +5,7 @@ state replicated. The trainers jit their unchanged pure functions with these sha
 gathers a global shuffle needs. Random draws are made over global shapes and keyed by global index (JAX's
 partitionable threefry), so 1 and N devices compute the same global batch; only the order of float sums differs.
 
-Several hosts: one process per host, `initialize(coordinator, num_processes, process_id)` first
+Several hosts: one process per host, `initialize(Distributed(coordinator, num_processes, process_id))` first
 (`jax.distributed.initialize`), then the same code: the mesh spans every process's devices, `host()` gathers what
 a checkpoint or a log line needs and only process 0 writes.
 """
@@ -62,6 +62,8 @@ def device_count(devices: int, num_envs: int) -> int:
 
 def make_mesh(n: int) -> Mesh:
     """A mesh over the first n devices (of every process), one axis: AXIS."""
+    if not jax.config.jax_threefry_partitionable:  # JAX's default; without it a draw depends on the layout
+        raise ConfigError("devices: needs jax_threefry_partitionable (JAX's default); unset JAX_THREEFRY_PARTITIONABLE")
     return Mesh(np.asarray(jax.devices()[:n]), (AXIS,))
 
 
