@@ -83,9 +83,9 @@ def main() -> None:
             convert_s = time.perf_counter() - t0
             options = ort.SessionOptions()
             options.intra_op_num_threads = options.inter_op_num_threads = 1
-            session = ort.InferenceSession(model.SerializeToString(), options, providers=["CPUExecutionProvider"])
-            name = session.get_inputs()[0].name
-            run = lambda x: session.run(None, {name: x})[0]  # noqa: E731
+            runtime = ort.InferenceSession(model.SerializeToString(), options, providers=["CPUExecutionProvider"])
+            name = runtime.get_inputs()[0].name
+            run = lambda x: runtime.run(None, {name: x})[0]  # noqa: E731
             rows["jax2onnx"] = {"convert_s": convert_s, **percentiles(run, one, args.steps)}
             rows["jax2onnx"]["max_abs_diff"] = float(np.abs(run(probe) - want).max())
     print(json.dumps({"policy": args.policy, "kind": kind, "rows": rows}, indent=1))

@@ -215,7 +215,7 @@ class ContractPolicy:
 
 
 def _file_model(path: pathlib.Path, contract: dict[str, Any]) -> Any:
-    """act(inputs, first) of an exported file: an onnxruntime session (one thread) or the NumPy forward pass."""
+    """act(inputs, first) of an exported file: onnxruntime (one thread) or the NumPy forward pass."""
     frames = int(contract["history"]["frames"]) if contract["inputs"] == "proprio_history" else 0
     group = INPUTS[contract["inputs"]]
     size = sum(int(s["size"]) for s in contract["observation"][group])
@@ -230,8 +230,8 @@ def _file_model(path: pathlib.Path, contract: dict[str, Any]) -> Any:
 
     options = ort.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = 1
-    session = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-    inputs = session.get_inputs()
+    runtime = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+    inputs = runtime.get_inputs()
     if len(inputs) != 1:
         names = [i.name for i in inputs]
         raise CheckpointError(f"{path}: the model takes inputs {names}; models of one input are supported")
@@ -239,8 +239,8 @@ def _file_model(path: pathlib.Path, contract: dict[str, Any]) -> Any:
     if tuple(shape[1:]) != want:
         raise CheckpointError(f"{path}: model input {name} {shape} does not match its contract {want}")
     if shape[0] == 1:  # exported with a fixed batch of one (rsl_rl's exporter does): run row by row
-        return lambda x, first: np.concatenate([session.run(None, {name: row[None]})[0] for row in x])
-    return lambda x, first: session.run(None, {name: x})[0]
+        return lambda x, first: np.concatenate([runtime.run(None, {name: row[None]})[0] for row in x])
+    return lambda x, first: runtime.run(None, {name: x})[0]
 
 
 class ExportedPolicy(ContractPolicy):
