@@ -17,6 +17,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+from jax.sharding import Mesh
 
 import envs
 from common import checkpoint as io
@@ -59,12 +60,14 @@ class Programs:
     place: Callable  # (fit state, rollout state, D, held-out) -> the same, laid out on the devices (a resumed run)
 
 
-def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size: int, devices: int = 1) -> Programs:
-    """The loop's programs; with several devices, the rollouts' envs and the buffers' segments are split over
-    them (common/sharding.py) and the parameters replicated, the same functions computing the same global batch."""
+def make_programs(
+    fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size: int, mesh: Mesh | None = None
+) -> Programs:
+    """The loop's programs; on a `mesh` of devices (the one `fns` lays out its minibatches on), the rollouts'
+    envs and the buffers' segments are split over them (common/sharding.py) and the parameters replicated, the
+    same functions computing the same global batch."""
     d, h, proprio = cfg.dagger, cfg.network.history_len, env.obs_sizes["proprio"]
     capacity = max(1, d.buffer_frames // d.rollout_length)
-    mesh = sharding.make_mesh(devices) if devices > 1 else None
     by_env = lambda tree: sharding.constrain(mesh, tree, cfg.num_envs)  # noqa: E731
     by_segment = lambda tree: sharding.constrain(mesh, tree, None)  # noqa: E731  (a buffer's capacity)
     shared = lambda tree: sharding.constrain(mesh, tree, 0)  # noqa: E731  (replicated)
@@ -199,7 +202,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     env = envs.Go1Env(rollout_env_config(teacher.run.env, d))
     mesh = sharding.make_mesh(devices) if devices > 1 else None
     fns = make_dagger(env, teacher, cfg, lambda tree, n: sharding.constrain(mesh, tree, n))
-    progs = make_programs(fns, cfg, env, teacher.run.network.latent_size, devices)
+    progs = make_programs(fns, cfg, env, teacher.run.network.latent_size, mesh)
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
