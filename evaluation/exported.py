@@ -15,6 +15,7 @@ every layer but each network's last.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import json
 import pathlib
@@ -252,9 +253,12 @@ class ExportedPolicy(ContractPolicy):
         super().__init__(contract, _file_model(path, contract), ours, str(path))
 
 
+@functools.lru_cache(maxsize=8)
 def load_factory(spec: str) -> tuple[dict[str, Any], Any]:
     """(contract, act) from a user's `module:function` (module importable from the working directory): the
-    function takes no arguments and returns its policy's deploy contract and `act(inputs, first) -> actions`."""
+    function takes no arguments and returns its policy's deploy contract and `act(inputs, first) -> actions`.
+    Called once per spec and process (as the project's checkpoints are loaded once): the checks of `train.py
+    eval` and every group of episodes a worker runs share what it built."""
     module_name, _, function_name = spec.partition(":")
     if str(pathlib.Path.cwd()) not in sys.path:
         sys.path.insert(0, str(pathlib.Path.cwd()))

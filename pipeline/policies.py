@@ -44,10 +44,10 @@ def is_factory(path: str) -> bool:
 def _load(path: str) -> tuple[EnvConfig, observations.Layout | None, object]:
     """(env config, observation layout or None for a contract policy, policy class) of one --policy; the
     policy's files are read now, so a bad one is an error here, not in a worker."""
-    if is_factory(path) or pathlib.Path(path).suffix in (".onnx", ".npz"):
-        policy_cls = exported.FactoryPolicy if is_factory(path) else exported.ExportedPolicy
-        contract = exported.load_factory(path)[0] if is_factory(path) else exported.read_contract(path)
-        return contract_env(contract, path), None, policy_cls
+    if is_factory(path):
+        return contract_env(exported.load_factory(path)[0], path), None, exported.FactoryPolicy
+    if pathlib.Path(path).suffix in (".onnx", ".npz"):
+        return contract_env(exported.read_contract(path), path), None, exported.ExportedPolicy
     config = pathlib.Path(path) / "config.json"
     kind = json.loads(config.read_text()).get("kind") if config.is_file() else "teacher"
     if kind in peer_students.KINDS:  # a student trained by rsl_rl or brax on this env
