@@ -8,6 +8,7 @@ student the history it reads.
 
 from __future__ import annotations
 
+import pathlib
 from typing import Any
 
 import numpy as np
@@ -38,6 +39,13 @@ UNITS = {
     "kd_scale": "scale",
     "joint_offset": "rad",
 }
+
+
+def beside(path: str | pathlib.Path) -> pathlib.Path:
+    """Where the contract of an exported file lies beside it: `<file>.contract.json` (written by every export,
+    read when the file itself carries none, e.g. an ONNX file another framework exported)."""
+    path = pathlib.Path(path)
+    return path.with_name(path.name + ".contract.json")
 
 
 def contract(cfg: EnvConfig, inputs: str, history_len: int = 0) -> dict[str, Any]:

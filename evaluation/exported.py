@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from common.errors import CheckpointError
+from envs import contract as contract_lib
 
 CONTRACT_KEYS = ("joints", "default_pose_rad", "action", "control_dt_s", "observation", "inputs")
 INPUTS = {  # what a model reads: its contract's `inputs` -> the observation group its slices come from
@@ -105,7 +106,7 @@ def read_contract(path: str | pathlib.Path) -> dict[str, Any]:
         raise
     except Exception as e:  # onnx and numpy raise many types for a file that is not theirs
         raise CheckpointError(f"{path} is not a readable {path.suffix[1:]} file ({type(e).__name__}: {e})") from e
-    side = path.with_name(path.name + ".contract.json")
+    side = contract_lib.beside(path)
     if text is None and side.is_file():
         text = side.read_text()
     if text is None:

@@ -89,5 +89,5 @@ def export_onnx(runner: Any, cfg: EnvConfig, out: str | pathlib.Path) -> pathlib
         raise ValueError(f"export_onnx: the policy reads groups {groups}; one of {list(INPUTS)} is exportable")
     runner.export_policy_to_onnx(str(out.parent), out.name)
     contract = {**contract_lib.contract(cfg, INPUTS[groups[0]]), "kind": "rsl_rl", "source": "rsl_rl OnPolicyRunner"}
-    io.atomic_write(out.with_name(out.name + ".contract.json"), json.dumps(contract, indent=1).encode())
+    io.atomic_write(contract_lib.beside(out), json.dumps(contract, indent=1).encode())
     return out

@@ -192,7 +192,7 @@ def export(policy: str | pathlib.Path, out: str | pathlib.Path) -> pathlib.Path:
         io.atomic_write(out, buffer.getvalue())
     else:
         io.atomic_write(out, _onnx_bytes(kind, arrays, text))
-    io.atomic_write(out.with_name(out.name + ".contract.json"), text.encode())
+    io.atomic_write(contract_lib.beside(out), text.encode())
     return out
 
 
