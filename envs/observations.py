@@ -10,6 +10,7 @@ is checked against it by tests/envs/test_contract.py.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -100,6 +101,13 @@ def quat_to_matrix(xp: Any, q: Any) -> Any:
     )
 
 
+def yaw_of(xp: Any, q: Any) -> Any:
+    """Yaw [rad] of unit quaternions [*B, 4]: base_quantities' "yaw" (the same two matrix entries, the same
+    arithmetic) without the rest of the matrix."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return xp.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
+
+
 def to_body(xp: Any, rot: Any, v: Any) -> Any:
     """World vectors [*B, 3] in the body frame: R^T v."""
     return xp.sum(rot * v[..., :, None], axis=-2)
@@ -124,11 +132,16 @@ def base_quantities(xp: Any, qpos: Any, qvel: Any) -> dict[str, Any]:
 
 
 def scan_points(cfg: EnvConfig) -> np.ndarray:
-    """Height-scan sample offsets in the yaw-aligned base frame [n, 2] (x-major)."""
-    xs = np.linspace(*cfg.height_scan_x[:2], cfg.height_scan_x[2])
-    ys = np.linspace(*cfg.height_scan_y[:2], cfg.height_scan_y[2])
-    gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    return np.stack([gx.ravel(), gy.ravel()], axis=-1).astype(np.float32)
+    """Height-scan sample offsets in the yaw-aligned base frame [n, 2] (x-major); read-only, shared."""
+    return _scan_grid(tuple(cfg.height_scan_x), tuple(cfg.height_scan_y))
+
+
+@functools.cache  # (the CPU twin asks every control step)
+def _scan_grid(x: tuple[float, float, int], y: tuple[float, float, int]) -> np.ndarray:
+    gx, gy = np.meshgrid(np.linspace(x[0], x[1], x[2]), np.linspace(y[0], y[1], y[2]), indexing="ij")
+    grid = np.stack([gx.ravel(), gy.ravel()], axis=-1).astype(np.float32)
+    grid.flags.writeable = False
+    return grid
 
 
 def height_scan(xp: Any, cfg: EnvConfig, heights: Any, pos: Any, yaw: Any) -> Any:

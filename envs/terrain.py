@@ -248,12 +248,10 @@ def height_at(xp: Any, heights: Any, x: Any, y: Any, half_extent: float, cell: f
     fu = u - c0
     fv = v - r0
     flat = xp.reshape(heights, (*batch, rows * cols))
-    idx = xp.reshape(r0 * cols + c0, (*batch, -1))
-
-    def corner(offset: int) -> Any:
-        return xp.reshape(xp.take_along_axis(flat, idx + offset, axis=-1), (*batch, *points))
-
-    h00, h10, h01, h11 = corner(0), corner(1), corner(cols), corner(cols + 1)  # (c, r), (c+1, r), (c, r+1), ...
+    # The four corners of every point's cell in one gather: (c, r), (c+1, r), (c, r+1), (c+1, r+1).
+    idx = xp.reshape(r0 * cols + c0, (*batch, -1, 1)) + xp.asarray([0, 1, cols, cols + 1], xp.int32)
+    corners = xp.reshape(xp.take_along_axis(flat, xp.reshape(idx, (*batch, -1)), axis=-1), (*batch, *points, 4))
+    h00, h10, h01, h11 = corners[..., 0], corners[..., 1], corners[..., 2], corners[..., 3]
     lower = h00 + fu * (h10 - h00) + fv * (h11 - h10)  # triangle (c, r), (c+1, r), (c+1, r+1)
     upper = h00 + fv * (h01 - h00) + fu * (h11 - h01)  # triangle (c, r), (c, r+1), (c+1, r+1)
     return xp.where(fu >= fv, lower, upper)

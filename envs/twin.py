@@ -75,6 +75,7 @@ class MujocoTwin:
         nominal = randomize.to_numpy(randomize.nominal())
         self.dr = [nominal] * num_envs
         self.dr_parts = _stacked_parts(self.dr)  # the privileged observation's parameter slices, fixed per episode
+        self.joint_offset = np.stack([p.joint_offset for p in self.dr])  # [E, 12] the encoders' offsets [rad]
         self.command = np.zeros((num_envs, 3), np.float32)
         self.heading = np.full(num_envs, np.nan)  # held yaw per env [rad], NaN: none (see reset)
         self.last_action = np.zeros((num_envs, robot.NUM_JOINTS), np.float32)
@@ -116,6 +117,7 @@ class MujocoTwin:
         self.heights = heights
         self.dr = [randomize.to_numpy(p) for p in dr]
         self.dr_parts = _stacked_parts(self.dr)
+        self.joint_offset = np.stack([p.joint_offset for p in self.dr])
         for m, d, h, p, q in zip(self.models, self.datas, heights, self.dr, np.reshape(qpos, (self.num_envs, -1))):
             m.hfield_data[:] = terrain_lib.to_elevation(h, t.max_height).ravel()
             for name, value in self.fields.randomized(np, p).items():
@@ -126,7 +128,7 @@ class MujocoTwin:
         self.targets[:] = self.default_pose
         self.command = np.array(command, np.float32).reshape(self.num_envs, 3)
         self.heading = np.full(self.num_envs, np.nan) if heading is None else np.asarray(heading, float)
-        self._steer()
+        self._steer(self.qpos)
         self.last_action[:] = 0.0
         self.push_world[:] = 0.0
         self.foot_force[:] = 0.0
@@ -139,20 +141,20 @@ class MujocoTwin:
         self.command[i] = command
         self.heading[i] = heading
         if np.isfinite(heading):
-            yaw = observations.base_quantities(np, self.datas[i].qpos[None], self.datas[i].qvel[None])["yaw"]
+            yaw = observations.yaw_of(np, self.datas[i].qpos[None, 3:7])
             self.command[i, 2] = commands.yaw_rate_to_heading(np, self.cfg.commands, heading, yaw)[0]
 
     def set_push(self, i: int, force_world: np.ndarray) -> None:
         """External force on env i's trunk [N] (world frame), applied from the next step on."""
         self.push_world[i] = force_world
 
-    def _steer(self) -> None:
-        """Yaw-rate commands of the heading-holding envs from their yaw now (as `commands.steer`). Called
-        where the MJX env calls it, at reset and after the physics of a step, before observing, so a policy sees
-        the command computed from the pose it observes."""
+    def _steer(self, qpos: np.ndarray) -> None:
+        """Yaw-rate commands of the heading-holding envs from their yaw now (qpos [E, nq]; as `commands.steer`).
+        Called where the MJX env calls it, at reset and after the physics of a step, before observing, so a
+        policy sees the command computed from the pose it observes."""
         hold = np.isfinite(self.heading)
         if hold.any():
-            yaw = observations.base_quantities(np, self.qpos, self.qvel)["yaw"]
+            yaw = observations.yaw_of(np, qpos[:, 3:7])
             wz = commands.yaw_rate_to_heading(np, self.cfg.commands, self.heading, yaw)
             self.command[hold, 2] = wz[hold]
 
@@ -163,27 +165,28 @@ class MujocoTwin:
         actions = np.clip(np.asarray(actions, np.float32), -cfg.action_clip, cfg.action_clip)
         seen_qpos, seen_qvel, seen_force = self.seen["qpos"].copy(), self.seen["qvel"].copy(), self.seen["foot_force"]
         seen_force = seen_force.copy()
-        for i in np.flatnonzero(active):
+        targets = self.default_pose + cfg.action_scale * actions - self.joint_offset  # [E, 12]
+        active_envs = np.flatnonzero(active)
+        for i in active_envs:
             m, d = self.models[i], self.datas[i]
-            target = self.default_pose + cfg.action_scale * actions[i] - self.dr[i].joint_offset
             d.xfrc_applied[self.trunk_body, :3] = self.push_world[i]
             if self.delay == 0:
-                d.ctrl[:] = target
+                d.ctrl[:] = targets[i]
                 mujoco.mj_step(m, d, nstep=cfg.substeps)
                 self.foot_force[i] = self._foot_forces(d)
                 seen_qpos[i], seen_qvel[i], seen_force[i] = d.qpos, d.qvel, self.foot_force[i]
             else:
-                self._delayed_step(i, target, seen_qpos, seen_qvel, seen_force)
-            self.targets[i] = target
-            self.last_action[i] = actions[i]
+                self._delayed_step(i, targets[i], seen_qpos, seen_qvel, seen_force)
+        self.targets[active_envs] = targets[active_envs]
+        self.last_action[active_envs] = actions[active_envs]
         self.seen = {"qpos": seen_qpos, "qvel": seen_qvel, "foot_force": seen_force}
-        qpos = self.qpos
-        calf_pos = np.stack([d.xpos[self.calf_bodies] for d in self.datas])
-        calf_mat = np.stack([d.xmat[self.calf_bodies] for d in self.datas]).reshape(self.num_envs, 4, 3, 3)
+        qpos, qvel = self.qpos, self.qvel
+        calf_pos = np.stack([d.xpos for d in self.datas])[:, self.calf_bodies]
+        calf_mat = np.stack([d.xmat for d in self.datas])[:, self.calf_bodies].reshape(self.num_envs, 4, 3, 3)
         shank = geometry.shank_depth(np, cfg, self.heights, calf_pos, calf_mat)
         body = geometry.body_depth(np, cfg, self.heights, qpos)
         up_z = 1.0 - 2.0 * (qpos[:, 4] ** 2 + qpos[:, 5] ** 2)
-        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(self.qvel).all(axis=1)
+        finite = np.isfinite(qpos).all(axis=1) & np.isfinite(qvel).all(axis=1)
         fell = (
             (up_z < cfg.fall_tilt_cos) | (body > 0).any(axis=1) | (shank > cfg.shank_fall_depth).any(axis=1) | ~finite
         )
@@ -195,7 +198,7 @@ class MujocoTwin:
             torques=np.stack([d.actuator_force for d in self.datas]),
             shank_collisions=(shank > 0).sum(axis=1),
         )
-        self._steer()
+        self._steer(qpos)
         return self.observe(), info
 
     def _delayed_step(
@@ -212,20 +215,23 @@ class MujocoTwin:
             mujoco.mj_step(m, d)
             self.foot_force[i] = self._foot_forces(d)
 
-    def _foot_forces(self, d: mujoco.MjData) -> np.ndarray:
+    def _foot_forces(self, d: mujoco.MjData) -> list[float]:
         """Normal contact force per foot [4] [N]: pyramidal condim-3 contacts own 4 constraint rows whose
-        forces sum to the normal force (what mj_contactForce decodes), vectorised over contacts."""
+        forces sum to the normal force (what mj_contactForce decodes). A loop over Python floats: a step has a
+        handful of contacts, for which numpy's per-call overhead costs several times the arithmetic (the rows
+        are summed in order, as numpy sums them)."""
+        force = [0.0, 0.0, 0.0, 0.0]
         n = d.ncon
         if n == 0:
-            return np.zeros(4)
+            return force
         contact = d.contact
-        foot = self.foot_of_geom[contact.geom[:n]].max(axis=1)  # -1: no foot in the pair
-        addr = contact.efc_address[:n]
-        keep = (addr >= 0) & (foot >= 0)  # knee contacts may have condim 1 (one row): leave them out
-        if not keep.any():
-            return np.zeros(4)
-        rows = addr[keep, None] + np.arange(4)
-        return np.bincount(foot[keep], weights=d.efc_force[rows].sum(axis=1), minlength=4)
+        feet = self.foot_of_geom[contact.geom[:n]].max(axis=1).tolist()  # -1: no foot in the pair
+        efc = d.efc_force
+        for foot, a in zip(feet, contact.efc_address[:n].tolist()):
+            if foot >= 0 and a >= 0:  # knee contacts may have condim 1 (one row): leave them out
+                rows = efc[a : a + 4].tolist()
+                force[foot] += ((rows[0] + rows[1]) + rows[2]) + rows[3]
+        return force
 
     def observe(self) -> dict[str, np.ndarray]:
         """Observations of every env [E, ...]."""
