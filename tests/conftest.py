@@ -34,10 +34,31 @@ from tests.helpers import DISTILL_FLAGS, NUM_ENVS, Background, smoke_config  # n
 HEAVY_FIXTURES = {"env", "batched", "rollout", "teacher_run_dir", "distilled", "demo_run"}
 
 
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+# Under pytest-xdist (the README's test command runs two workers, pyproject.toml's addopts): the tests of the
+# background runs form one group, those of the in-process MJX env another, each run by one worker (the runs start
+# once, the env compiles once), and both groups are scheduled first: the background runs and the env compile at
+# the start, beside the other worker's tests.
+GROUPS = {"background": {"teacher_run_dir", "distilled", "demo_run"}, "mjx_env": {"env", "batched", "rollout"}}
+
+
+def under_xdist() -> bool:
+    return "PYTEST_XDIST_WORKER" in os.environ
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         if HEAVY_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+    if not (under_xdist() or config.getoption("numprocesses", None)):
+        return
+    rank = {}
+    for item in items:
+        used = set(getattr(item, "fixturenames", ()))
+        group = next((name for name, fixtures in GROUPS.items() if fixtures & used), None)
+        if group:
+            item.add_marker(pytest.mark.xdist_group(group))
+        rank[item.nodeid] = list(GROUPS).index(group) if group else len(GROUPS)
+    items.sort(key=lambda item: rank[item.nodeid])  # (stable: collection order within a rank)
 
 
 @pytest.fixture(scope="session")
@@ -111,34 +132,53 @@ def _start_demo(request: pytest.FixtureRequest, factory: pytest.TempPathFactory)
 BACKGROUND = {"teacher_run_dir": _start_teacher, "distilled": _start_distilled, "demo_run": _start_demo}
 
 
+class BackgroundRuns:
+    """The BACKGROUND runs whose fixtures the collected tests use, all started together: before the first test,
+    or under pytest-xdist when the worker that has their tests (one group) sets up the first of them."""
+
+    def __init__(self, wanted: set[str], factory: pytest.TempPathFactory) -> None:
+        self.wanted, self.factory = wanted, factory
+        self.runs: dict[str, Started] = {}
+
+    def start(self, request: pytest.FixtureRequest) -> None:
+        if not self.runs:
+            self.runs = {n: start(request, self.factory) for n, start in BACKGROUND.items() if n in self.wanted}
+
+    def get(self, request: pytest.FixtureRequest, name: str) -> Started:
+        self.start(request)
+        return self.runs[name]
+
+
 @pytest.fixture(scope="session", autouse=True)
-def background(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[dict[str, Started]]:
-    """The BACKGROUND runs whose fixtures the collected tests use, started before the first test; killed at the
-    end of the test run if one is still going (the run stopped before a test waited for it)."""
+def background(request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory) -> Iterator[BackgroundRuns]:
+    """The BACKGROUND runs (see BackgroundRuns); killed at the end of the test run if one is still going (the run
+    stopped before a test waited for it)."""
     wanted = {name for item in request.session.items for name in getattr(item, "fixturenames", ())}
-    runs = {name: start(request, tmp_path_factory) for name, start in BACKGROUND.items() if name in wanted}
+    runs = BackgroundRuns(wanted, tmp_path_factory)
+    if not under_xdist():
+        runs.start(request)
     yield runs
-    for run, _ in runs.values():
+    for run, _ in runs.runs.values():
         if run.proc.poll() is None:
             run.proc.kill()
             run.proc.wait()
 
 
-def finished(background: dict, name: str) -> tuple[subprocess.CompletedProcess, pathlib.Path]:
+def finished(
+    background: BackgroundRuns, request: pytest.FixtureRequest, name: str
+) -> tuple[subprocess.CompletedProcess, pathlib.Path]:
     """The output and directory of a BACKGROUND run, once it has ended (it must have succeeded)."""
-    run, path = background[name]
+    run, path = background.get(request, name)
     out = run.result(BACKGROUND_TIMEOUT)
     assert out.returncode == 0, out.stderr[-3000:]
     return out, path
 
 
 @pytest.fixture(scope="session")
-def teacher_run_dir(background: dict) -> pathlib.Path:
+def teacher_run_dir(background: BackgroundRuns, request: pytest.FixtureRequest) -> pathlib.Path:
     """`train.py teacher --smoke`, run as a user runs it: a finished 2-update run (checkpoints 1 and 2). Tests
     that change it work on a copy."""
-    return finished(background, "teacher_run_dir")[1]
+    return finished(background, request, "teacher_run_dir")[1]
 
 
 # The flags of the demo test's run (tests/test_cli.py): the demo's own DAgger config, 1 iteration of 4 envs, one level.
@@ -146,10 +186,12 @@ DEMO_FLAGS = ("--iterations", "1", "--num-envs", "4", "--levels", "0")
 
 
 @pytest.fixture(scope="session")
-def demo_run(background: dict) -> tuple[subprocess.CompletedProcess, pathlib.Path]:
+def demo_run(
+    background: BackgroundRuns, request: pytest.FixtureRequest
+) -> tuple[subprocess.CompletedProcess, pathlib.Path]:
     """`train.py demo` with DEMO_FLAGS and the dummy teacher as the shipped one: its output and directory (the
     checkpoints in ckpts/, the demo's in demo/)."""
-    return finished(background, "demo_run")
+    return finished(background, request, "demo_run")
 
 
 @pytest.fixture(scope="session")
@@ -170,15 +212,15 @@ def dummy_teacher(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
 
 
 @pytest.fixture(scope="session")
-def distilled(background: dict) -> dict:
+def distilled(background: BackgroundRuns, request: pytest.FixtureRequest) -> dict:
     """`train.py student --smoke` from the dummy teacher, run as a user runs it, with JAX logging every compile
     (`teacher_hash`: the teacher's params before the run)."""
     import collections
     import csv
     import re
 
-    out, run_dir = finished(background, "distilled")
-    before = background["distilled"][0].meta["teacher_hash"]
+    out, run_dir = finished(background, request, "distilled")
+    before = background.runs["distilled"][0].meta["teacher_hash"]
     with open(run_dir / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     compiled = collections.Counter(re.findall(r"Finished XLA compilation of jit\((\w+)\)", out.stderr))
