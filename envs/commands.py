@@ -44,3 +44,19 @@ def steer(cfg: CommandConfig, cmd: Command, yaw: jax.Array) -> Command:
     """In heading mode, set the yaw-rate command to the one that turns the robot to its heading."""
     wz = yaw_rate_to_heading(jnp, cfg, cmd.heading, yaw)
     return cmd.replace(value=cmd.value.at[2].set(jnp.where(cmd.heading_mode, wz, cmd.value[2])))
+
+
+# What a command asks for, as the CPU suite's command classes name it (evaluation/episodes.py COMMANDS): the
+# classes of the training distribution's commands, for scores per class.
+COMMAND_CLASSES = ("forward", "backward", "lateral", "turning", "stand")
+
+
+def command_class(cmd: Command) -> jax.Array:
+    """Index into COMMAND_CLASSES of (batched) commands: stand (no planar command, and a held heading or a yaw
+    rate under 0.2 rad/s), turning (a constant yaw rate of at least 0.3 rad/s, no heading), else by the planar
+    command's larger component: lateral, or forward / backward by the sign of vx."""
+    vx, vy, wz = cmd.value[..., 0], cmd.value[..., 1], cmd.value[..., 2]
+    stand = (jnp.hypot(vx, vy) == 0) & (cmd.heading_mode | (jnp.abs(wz) < 0.2))
+    turning = ~cmd.heading_mode & (jnp.abs(wz) >= 0.3)
+    lateral = jnp.abs(vy) > jnp.abs(vx)
+    return jnp.select([stand, turning, lateral, vx < 0], [4, 3, 2, 1], 0).astype(jnp.int32)

@@ -8,7 +8,8 @@
         D <- D U D_i (device-resident frames; reservoir beyond capacity)                               AGGREGATE
         pi_{i+1} <- fit on all of D: ||a_s - a_t||^2 + lambda ||z_hat - z||^2 (+ eta ||theta - theta_i||^2)  FIT
         score pi_{i+1} on held-out frames and on a held-out task rollout (student alone)                EVALUATE
-    best of pi_1..pi_{N+1} by the task rollout (score_batch iterates per vmapped rollout) -> best/; pi_{N+1} ->
+    best of pi_1..pi_{N+1} by the task rollout (score_batch iterates per vmapped rollout; the teacher's own
+    rollout of the same start sets the bar for each command class) -> best/; pi_{N+1} ->
     final/; the loss matrix L[i, j] of iterate j on D_i -> the empirical regret curve (student/no_regret.py).
 
 `make_dagger(env, teacher, run)` returns the pure, jittable pieces (collect, fit, dataset loss, task rollout);
@@ -30,7 +31,7 @@ import optax
 
 import envs
 from common.metrics import summarize_rollout
-from envs import observations
+from envs import commands, observations, rewards
 from student import buffer as buffer_lib
 from student import networks
 from student.config import StudentRun
@@ -39,6 +40,28 @@ from teacher import Teacher
 LOSS_FRAMES = 16384  # frames (drawn with replacement) behind each on-policy and held-out loss
 SCORE = "task/reward_per_step"  # metrics of the held-out task rollout that pick the best iterate ...
 FALLS = "task/falls_per_minute"  # ... (falls per env-minute of the rollout; student/report.py best_iterate)
+CLASS_TRACKING = "task/tracking_{}"  # per command class (envs/commands.py): mean velocity tracking in [0, 1] ...
+CLASS_SHARE = "task/share_{}"  # ... over the class's steps, and their share of the rollout's steps
+TRACKING_TERMS = ("tracking_lin_vel", "tracking_ang_vel")
+
+
+def tracking(metrics: dict[str, jax.Array], cfg: rewards.RewardConfig, dt: float) -> jax.Array | None:
+    """Per-step velocity tracking in [0, 1]: the mean of the active tracking terms, unscaled (exp(-err^2 /
+    sigma), envs/rewards.py); None if neither is active."""
+    active = rewards.active_terms(cfg)
+    parts = [metrics[f"reward/{n}"] / (active[n][1] * dt) for n in TRACKING_TERMS if n in active]
+    return sum(parts) / len(parts) if parts else None
+
+
+def class_scores(track: jax.Array, classes: jax.Array) -> dict[str, jax.Array]:
+    """CLASS_TRACKING and CLASS_SHARE of every command class from per-step tracking and command classes [T, B]."""
+    out = {}
+    for k, name in enumerate(commands.COMMAND_CLASSES):
+        mask = (classes == k).astype(jnp.float32)
+        steps = jnp.sum(mask)
+        out[CLASS_TRACKING.format(name)] = jnp.sum(track * mask) / jnp.maximum(steps, 1.0)
+        out[CLASS_SHARE.format(name)] = steps / mask.size
+    return out
 
 
 @flax.struct.dataclass
@@ -204,24 +227,28 @@ def make_dagger(
         }
         return FitState(params=fs.params.replace(network=weights), opt_state=opt_state), metrics
 
-    def task_rollout(params: networks.StudentParams, key: jax.Array) -> dict[str, jax.Array]:
-        """The student alone (deterministic) from fixed initial states: the task metrics that pick the best."""
+    def task_rollout(params: networks.StudentParams, key: jax.Array, teacher_acts: jax.Array) -> dict[str, jax.Array]:
+        """The student alone (deterministic) from fixed initial states: the task metrics that pick the best. With
+        `teacher_acts` (a bool) the teacher drives instead: the same start and command draws, its own scores."""
         rs = layout(fresh_rollout(key, d.eval_envs), d.eval_envs)
 
         def body(carry: RolloutState, _: None):
             action, _ = apply(params, carry.history)
+            action = jnp.where(teacher_acts, teacher_infer(teacher.params, carry.env.obs["privileged"])[0], action)
             nxt = step(carry.env, action)
             done = nxt.done > 0
             frame = nxt.obs["proprio"]
+            classes = commands.command_class(carry.env.info["command"])  # what this step's reward tracked
             carry = RolloutState(nxt, networks.push_frame(carry.history, frame, done), carry.episode_step)
-            return carry, (nxt.reward, nxt.done, nxt.metrics)
+            return carry, (nxt.reward, nxt.done, nxt.metrics, classes)
 
-        _, (reward, done, metrics) = jax.lax.scan(body, rs, None, d.eval_steps)
+        _, (reward, done, metrics, classes) = jax.lax.scan(body, rs, None, d.eval_steps)
         summary = summarize_rollout(metrics, done, reward)
         out = {f"task/{k.split('/')[-1]}": v for k, v in summary.items() if not k.startswith("reward/")}
         minutes = d.eval_envs * d.eval_steps * env.cfg.ctrl_dt / 60.0
         out[FALLS] = jnp.sum(metrics["episode/fell"] * done) / minutes
-        return out
+        track = tracking(metrics, env.cfg.rewards, env.cfg.ctrl_dt)
+        return out if track is None else {**out, **class_scores(track, classes)}
 
     return DaggerFns(
         init=init,

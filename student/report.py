@@ -13,24 +13,40 @@ import numpy as np
 
 from common import checkpoint as io
 from common import sharding
+from envs.commands import COMMAND_CLASSES
 from student import buffer as buffer_lib
 from student import checkpoint, no_regret
 from student.config import StudentRun
-from student.dagger import FALLS, SCORE
+from student.dagger import CLASS_SHARE, CLASS_TRACKING, FALLS, SCORE
 from teacher.config import TeacherRun
 
 REWARD_TOLERANCE = 0.02  # see best_iterate
+CLASS_FRACTION = 0.85  # of the teacher's tracking that an iterate must keep in every command class (best_iterate)
+MIN_CLASS_SHARE = 0.005  # command classes with a smaller share of the rollout's steps are not judged
+TEACHER_TASK = "teacher_task.json"  # the teacher's task metrics on the same held-out rollout, in the run directory
 
 
-def best_iterate(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def failed_classes(row: dict[str, Any], teacher: dict[str, float]) -> list[str]:
+    """The command classes in which an iterate's tracking on the held-out task rollout is below CLASS_FRACTION
+    of the teacher's on the same starts and command draws."""
+    judged = [n for n in COMMAND_CLASSES if teacher.get(CLASS_SHARE.format(n), 0.0) >= MIN_CLASS_SHARE]
+    keys = {n: CLASS_TRACKING.format(n) for n in judged}
+    return [n for n, k in keys.items() if k in row and k in teacher and row[k] < CLASS_FRACTION * teacher[k]]
+
+
+def best_iterate(rows: list[dict[str, Any]], teacher: dict[str, float] | None = None) -> dict[str, Any]:
     """The row of the iterate with the fewest falls per minute on the held-out task rollout among those whose
-    reward per step is within REWARD_TOLERANCE (relative) of the best one's; ties go to the higher reward.
+    reward per step is within REWARD_TOLERANCE (relative) of the best one's; ties go to the higher reward. With
+    the teacher's task metrics, only iterates that fail no command class (failed_classes) compete, unless none
+    passes.
 
     Why falls first: the evaluation suite's success is "did not fall and covered >= 80% of the commanded
     distance", and most failed episodes are falls. After the first few iterations every iterate's reward per
     step lies within ~2% of the others' (0.0245-0.0250 in the H100 runs of benchmarks/RESULTS.md), so picking
     its maximum picks noise; the falls separate them. The reward gate keeps a student that stands still (no
-    falls, no tracking reward) from winning."""
+    falls, no tracking reward) from winning. Why classes: the reward and the falls average over the command
+    mix, and an iterate that gives up one class (a student that cannot step sideways) can still lead both."""
+    rows = [r for r in rows if not failed_classes(r, teacher or {})] or rows
     top = max(r[SCORE] for r in rows)
     gate = top - REWARD_TOLERANCE * abs(top)
     eligible = [r for r in rows if r[SCORE] >= gate]
@@ -56,7 +72,15 @@ def finish(
     """best/ and final/ (copies of their iterates), the loss matrix and its regret curve, summary.json, the plot
     (`write` False: a multi-host run's other processes take part in the loss matrix and write nothing; run_dir
     must then be on a filesystem every host sees)."""
-    best = best_iterate(rows)  # row k scores iterate k + 1 (row 0: the initial student)
+    teacher_file = run_dir / TEACHER_TASK
+    teacher = json.loads(teacher_file.read_text()) if teacher_file.is_file() else {}
+    best = best_iterate(rows, teacher)  # row k scores iterate k + 1 (row 0: the initial student)
+    failed = failed_classes(best, teacher)
+    if failed:
+        print(
+            f"note: no iterate tracks every command class within {CLASS_FRACTION:.0%} of the teacher; the best "
+            f"one falls short in {', '.join(failed)}"
+        )
     for name, j in (("best", int(best["iterate"])), ("final", int(rows[-1]["iterate"]))):
         if write:
             io.replace_dir(checkpoint.iterate_dir(run_dir, j), run_dir / name)
@@ -68,6 +92,11 @@ def finish(
         "mode": cfg.dagger.mode,
         "best_iterate": int(best["iterate"]),
         "best_score": {SCORE: best[SCORE], FALLS: best.get(FALLS)},
+        "best_failed_classes": failed,
+        "tracking_by_class": {
+            name: {"best": best.get(CLASS_TRACKING.format(name)), "teacher": teacher.get(CLASS_TRACKING.format(name))}
+            for name in COMMAND_CLASSES
+        },
         "env_steps": rows[-1].get("env_steps", 0),
         "wall_clock_s": rows[-1].get("wall_clock_s", 0.0),
         "teacher_env_steps": teacher_steps(cfg.teacher),

@@ -90,8 +90,10 @@ def make_programs(
 
     # Every iterate is scored, score_batch of them in one rollout: their envs step side by side (a GPU runs
     # 8 x 512 envs in far less than 8 times the time of 512; the rollout is 64% of an iteration unbatched).
-    def task_rollout(params: list[networks.StudentParams], k: jax.Array) -> dict[str, jax.Array]:
-        return jax.vmap(fns.task_rollout, in_axes=(0, None))(trees.stack(params), k)
+    def task_rollout(
+        params: list[networks.StudentParams], k: jax.Array, teacher_acts: jax.Array
+    ) -> dict[str, jax.Array]:
+        return jax.vmap(fns.task_rollout, in_axes=(0, None, 0))(trees.stack(params), k, teacher_acts)
 
     return Programs(
         init=jax.jit(init),
@@ -130,7 +132,7 @@ def compile_programs(fns: DaggerFns, progs: Programs, k_init: jax.Array, score_b
         (progs.init, (k_init,)),
         (progs.collect, (fs.params, rs, key, beta_i)),
         (progs.fit, (fs, data, key)),
-        (progs.task, ([fs.params] * score_batch, key)),
+        (progs.task, ([fs.params] * score_batch, key, jax.ShapeDtypeStruct((score_batch,), jnp.bool_))),
         (progs.add, (data, train, key)),
         (progs.add, (holdout, hold, key)),
         (progs.loss_on, (fs.params, jax.eval_shape(segment_buffer, train), key, progs.on_frames)),
@@ -145,6 +147,9 @@ def compile_programs(fns: DaggerFns, progs: Programs, k_init: jax.Array, score_b
     return time.perf_counter() - t
 
 
+TEACHER = -1  # the row index of the teacher's own task rollout among the pending ones (see score_pending)
+
+
 def score_pending(
     progs: Programs,
     pending: list[tuple[int, networks.StudentParams]],
@@ -152,15 +157,16 @@ def score_pending(
     score_batch: int,
 ) -> list[tuple[int, dict[str, float]]]:
     """The held-out task rollout of every pending (row index, params), score_batch at a time (the last batch
-    padded with copies of its last iterate): (row index, its task metrics) for each."""
+    padded with copies of its last entry): (row index, its task metrics) for each. Row index TEACHER has the
+    teacher drive (its params are any student's, unused), for the bar of each command class."""
     scored = []
     for start in range(0, len(pending), score_batch):
         batch = pending[start : start + score_batch]
-        params = [p for _, p in batch]
-        params += params[-1:] * (score_batch - len(params))
-        metrics = sharding.host(progs.task(params, eval_key))
+        batch += batch[-1:] * (score_batch - len(batch))
+        teacher_acts = jnp.array([r == TEACHER for r, _ in batch])
+        metrics = sharding.host(progs.task([p for _, p in batch], eval_key, teacher_acts))
         scored += [(r, floats({k: v[b] for k, v in metrics.items()})) for b, (r, _) in enumerate(batch)]
-    return scored
+    return list(dict(scored).items())  # (the padding's duplicates dropped)
 
 
 def record_scores(
@@ -170,8 +176,13 @@ def record_scores(
     cfg: StudentRun,
     teacher_run: TeacherRun,
 ) -> None:
-    """Put each iterate's task metrics in its row, and in its saved metrics.json once it is on disk."""
+    """Put each iterate's task metrics in its row, and in its saved metrics.json once it is on disk; the
+    teacher's in report.TEACHER_TASK."""
     for r, metrics in scored:
+        if r == TEACHER:
+            if sharding.is_writer():
+                io.atomic_write(run_dir / report.TEACHER_TASK, io.json_bytes(metrics))
+            continue
         rows[r].update(metrics)
         j = int(rows[r]["iterate"])
         if sharding.is_writer() and checkpoint.iterate_dir(run_dir, j).is_dir():  # (else saved after, with it)
@@ -227,6 +238,8 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         unscored = [r for r in range(len(rows)) if SCORE not in rows[r]]
         iterates = [rows[r]["iterate"] for r in unscored]
         pending = list(zip(unscored, checkpoint.load_iterates(run_dir, cfg, teacher.run, iterates)))
+    if not (run_dir / report.TEACHER_TASK).is_file():  # the teacher's task rollout, scored with the first iterates
+        pending.insert(0, (TEACHER, fs.params))
 
     if start == 1:
         rows.append({"iteration": 0, "iterate": 1, "time/compile_s": compile_s})
