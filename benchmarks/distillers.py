@@ -27,7 +27,7 @@ sys.path[:0] = [str(pathlib.Path(__file__).parents[1])]  # the repo root (no ins
 # no aggregation (the buffer holds only the newest iteration, as rsl_rl's Distillation and brax's bc), the last
 # iterate instead of the best, no history (one frame, no temporal convolutions), no latent loss.
 ABLATIONS = ("ours_no_aggregation", "ours_last_iterate", "ours_no_history", "ours_no_latent")
-SYSTEMS = ("rsl_mlp", "rsl_rnn", "brax_bc", "ours_dagger", "ours_bc", *ABLATIONS)
+SYSTEMS = ("rsl_mlp", "rsl_rnn", "brax_bc", "ours_dagger", "ours_gru", "ours_bc", *ABLATIONS)  # ours_gru: a GRU encoder
 
 
 def rollout_env(teacher):
@@ -110,6 +110,8 @@ def ours_config(system: str, teacher_dir: str, args, run_dir: pathlib.Path):
         d = dataclasses.replace(d, buffer_frames=args.num_envs * rollout, reservoir=False)
     elif system == "ours_no_history":
         net = dataclasses.replace(net, history_len=1, dilations=())
+    elif system == "ours_gru":
+        net = dataclasses.replace(net, encoder="gru")
     elif system == "ours_no_latent":
         d = dataclasses.replace(d, latent_coef=0.0)
     return StudentRun(teacher=teacher_dir, num_envs=args.num_envs, dagger=d, network=net, run_dir=str(run_dir),

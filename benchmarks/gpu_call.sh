@@ -7,6 +7,10 @@
 #                    then train the teacher for MINUTES wall-clock minutes
 #   teacher MINUTES  train a new teacher for MINUTES wall-clock minutes (no benchmark first)
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
+#   distillers SECS  benchmarks/distillers.py for SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from TEACHER
+#                    (default checkpoints/teacher), stopped after SECS seconds, bringing back one file,
+#                    $OUT/distillers.tar: distillers.json and each finished system's student
+#                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000)
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
@@ -35,7 +39,17 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
 rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
-case "$mode" in student|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
+case "$mode" in student|distillers|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
+if [ "$mode" = distillers ]; then
+  d=/tmp/distillers
+  rm -rf $d  # (as $run above)
+  timeout "$minutes" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d \
+    --systems ${SYSTEMS:-rsl_mlp rsl_rnn ours_dagger} ${DISTILL_FLAGS:-} 2>&1 | tr '\r' '\n' \
+    | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' | tee -a "$log"
+  (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_mlp rsl_rnn brax_bc ours_* 2>/dev/null))
+  tar tvf "$OUT/distillers.tar" | tee -a "$log"
+  exit 0
+fi
 if [ "$mode" = student ]; then
   srun=/tmp/${NAME:-student}
   rm -rf "$srun"  # (as $run above)

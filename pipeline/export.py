@@ -56,6 +56,11 @@ def weights(path: str | pathlib.Path) -> tuple[str, dict[str, np.ndarray], dict[
         from student.checkpoint import load_student
 
         s = load_student(path)
+        if s.run.network.encoder != "tcn":
+            raise CheckpointError(
+                f"{path} has a {s.run.network.encoder} encoder; export writes TCN students only (evaluate this one "
+                "from its checkpoint directory: train.py eval --policy DIR)"
+            )
         p = s.params.network["params"]
         arrays["obs_mean"] = np.asarray(s.params.obs_mean, np.float32)
         arrays["obs_std"] = np.asarray(s.params.obs_std, np.float32)

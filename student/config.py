@@ -19,8 +19,11 @@ BetaSchedule = Literal["indicator", "exponential", "linear", "constant"]
 
 @dataclass(frozen=True)
 class StudentNetworkConfig:
-    """Temporal-conv encoder over the proprio history -> latent estimate; policy head on [proprio, latent]."""
+    """Encoder over the proprio history -> latent estimate; policy head on [proprio, latent]."""
 
+    encoder: Literal["tcn", "gru"] = "tcn"
+    """`tcn`: Lee et al.'s temporal convolutions; `gru`: a GRU run over the same window every step (a recurrent
+    student, as rsl_rl's, whose memory is the window: training, DAgger and evaluation keep one interface)."""
     history_len: int = 50
     """Proprio frames in the window (50 = 1 s at 50 Hz; up to 100 = 2 s, Lee et al.'s deployed length)."""
     channels: int = 32
@@ -29,6 +32,8 @@ class StudentNetworkConfig:
     """Temporal kernel size (Lee et al.: 5)."""
     dilations: tuple[int, ...] = (1, 2, 4)
     """Dilation of each causal conv layer, each followed by a stride-2 conv (Lee et al.'s TCN)."""
+    gru_hidden: int = 128
+    """Hidden units of the GRU encoder (rsl_rl's recurrent student: 256 in one LSTM layer)."""
     head_from_teacher: bool = True
     """Initialise the policy head from the teacher's policy MLP (Lee et al. copy it)."""
     freeze_head: bool = False
@@ -144,7 +149,7 @@ def smoke(run: StudentRun) -> StudentRun:
         regret_segments=2,
         holdout_fraction=0.25,
     )
-    n = dataclasses.replace(run.network, history_len=8, channels=16, dilations=(1, 2))
+    n = dataclasses.replace(run.network, history_len=8, channels=16, dilations=(1, 2), gru_hidden=16)
     return dataclasses.replace(run, num_envs=4, dagger=d, network=n, smoke=False)
 
 
@@ -203,6 +208,8 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
         )
     check(n.channels >= 1 and n.kernel >= 1, "network.channels", "channels and kernel must be >= 1")
     check(all(x >= 1 for x in n.dilations), "network.dilations", f"must be >= 1, got {n.dilations}")
+    check(n.encoder in ("tcn", "gru"), "network.encoder", f"must be tcn or gru, got {n.encoder!r}")
+    check(n.gru_hidden >= 1, "network.gru_hidden", f"must be >= 1 (e.g. 128), got {n.gru_hidden}")
     check(
         n.head_from_teacher or not n.freeze_head,
         "network.freeze_head",

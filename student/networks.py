@@ -1,5 +1,5 @@
-"""Student network (flax): a temporal-conv encoder over the last H proprio frames estimates the teacher's latent;
-a policy head with the teacher's policy-MLP shape maps [current proprio, estimated latent] to an action.
+"""Student network (flax): a temporal-conv (or GRU) encoder over the last H proprio frames estimates the teacher's
+latent; a policy head with the teacher's policy-MLP shape maps [current proprio, estimated latent] to an action.
 
 `student(params, history) -> (action, z_hat)` is the interface; `history` is [..., H, proprio] of raw (noisy)
 proprioceptive observations, oldest first. Frames are standardized with the teacher's observation statistics
@@ -79,6 +79,26 @@ class TCNEncoder(nn.Module):
         return nn.Dense(self.latent_size)(nn.elu(nn.Dense(128)(x)))
 
 
+class GRUEncoder(nn.Module):
+    """A GRU over the window (per-frame embedding, then the recurrence from the oldest frame to the newest); its
+    last state -> the same MLP as the TCN's to the latent estimate."""
+
+    cfg: StudentNetworkConfig
+    latent_size: int
+
+    @nn.compact
+    def __call__(self, history: jax.Array) -> jax.Array:
+        x = nn.elu(nn.Dense(self.cfg.channels)(history))  # [..., H, C]
+        batch = x.shape[:-2]
+        x = x.reshape((-1, *x.shape[-2:]))  # nn.RNN scans axis 1 of [N, H, C]
+        h = nn.RNN(nn.GRUCell(self.cfg.gru_hidden), name="gru")(x)[:, -1]
+        h = h.reshape((*batch, self.cfg.gru_hidden))
+        return nn.Dense(self.latent_size)(nn.elu(nn.Dense(128)(h)))
+
+
+ENCODERS = {"tcn": TCNEncoder, "gru": GRUEncoder}
+
+
 class Student(nn.Module):
     """history [..., H, P] (standardized) -> (action [..., A], z_hat [..., Z])."""
 
@@ -87,7 +107,7 @@ class Student(nn.Module):
     action_size: int
 
     def setup(self) -> None:
-        self.encoder = TCNEncoder(self.cfg, self.teacher_net.latent_size)
+        self.encoder = ENCODERS[self.cfg.encoder](self.cfg, self.teacher_net.latent_size)
         # Same shape (and module) as the teacher's policy MLP, so its weights can be copied in.
         self.head = MLP(self.teacher_net.policy_hidden, self.action_size, out_scale=0.01)
 

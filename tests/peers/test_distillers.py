@@ -32,3 +32,4 @@ def test_each_ablation_changes_one_thing_of_the_recipe() -> None:
     no_agg = runs["ours_no_aggregation"].dagger
     assert no_agg.buffer_frames == 4096 * no_agg.rollout_length and not no_agg.reservoir
     assert runs["ours_bc"].dagger.mode == "bc"
+    assert dataclasses.replace(runs["ours_gru"].network, encoder="tcn") == recipe.network

@@ -59,3 +59,16 @@ def test_tcn_gradient_steps_inside_scan_have_no_convolution_op() -> None:
     assert "convolution" not in program  # ... and no convolution
     reference = jax.jit(lambda p: ReferenceTCN(cfg, 32).apply(p, x)).lower(params).as_text()
     assert "convolution" in reference  # (the check would see one: nn.Conv lowers to it)
+
+
+def test_the_gru_encoder_reads_the_window_oldest_first_and_keeps_batch_shapes() -> None:
+    cfg = StudentNetworkConfig(encoder="gru", history_len=12, channels=8, gru_hidden=16)
+    enc = networks.GRUEncoder(cfg, latent_size=4)
+    history = jax.random.normal(jax.random.PRNGKey(0), (3, 2, 12, 45))
+    params = enc.init(jax.random.PRNGKey(1), history)
+    z = enc.apply(params, history)
+    assert z.shape == (3, 2, 4)
+    np.testing.assert_allclose(enc.apply(params, history[1]), z[1], atol=1e-6)  # any leading shape
+    # the state after the newest frame: changing the newest frame changes z, and so does the oldest (recurrence)
+    for t in (0, -1):
+        assert not np.allclose(enc.apply(params, history.at[..., t, :].add(1.0)), z)
