@@ -7,8 +7,8 @@
 #                    then train the teacher for MINUTES wall-clock minutes
 #   teacher MINUTES  train a new teacher for MINUTES wall-clock minutes (no benchmark first)
 #   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
-#   distillers SECS  benchmarks/distillers.py for SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from TEACHER
-#                    (default checkpoints/teacher), stopped after SECS seconds, bringing back one file,
+#   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
+#                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
 #                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000)
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
@@ -43,9 +43,14 @@ case "$mode" in student|distillers|throughput|bench|teacher|resume) ;; *) echo "
 if [ "$mode" = distillers ]; then
   d=/tmp/distillers
   rm -rf $d  # (as $run above)
-  timeout "$minutes" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d \
-    --systems ${SYSTEMS:-rsl_mlp rsl_rnn ours_dagger} ${DISTILL_FLAGS:-} 2>&1 | tr '\r' '\n' \
-    | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' | tee -a "$log"
+  deadline=$(( $(date +%s) + minutes ))
+  for system in ${SYSTEMS:-rsl_mlp rsl_rnn ours_dagger}; do  # one process each: a failing peer stops only its row
+    left=$(( deadline - $(date +%s) ))
+    [ "$left" -gt 30 ] || break
+    timeout "$left" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d \
+      --systems "$system" ${DISTILL_FLAGS:-} 2>&1 | tr '\r' '\n' \
+      | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' | tee -a "$log"
+  done
   (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_mlp rsl_rnn brax_bc ours_* 2>/dev/null))
   tar tvf "$OUT/distillers.tar" | tee -a "$log"
   exit 0
