@@ -31,14 +31,12 @@ from tests.helpers import DISTILL_FLAGS, NUM_ENVS, Background, smoke_config  # n
 
 # Fixtures that compile the MJX env or wait for a background CLI run: a test that uses one is `slow` (pyproject.toml
 # defines the marker; `pytest -m "not slow"` is the fast tier). Tests that compile the env themselves carry the mark.
-HEAVY_FIXTURES = {"env", "batched", "rollout", "teacher_run_dir", "distilled", "demo_run"}
-
-
 # Under pytest-xdist (the README's test command runs two workers, pyproject.toml's addopts): the tests of the
 # background runs form one group, those of the in-process MJX env another, each run by one worker (the runs start
 # once, the env compiles once), and both groups are scheduled first: the background runs and the env compile at
 # the start, beside the other worker's tests.
 GROUPS = {"background": {"teacher_run_dir", "distilled", "demo_run"}, "mjx_env": {"env", "batched", "rollout"}}
+HEAVY_FIXTURES = set().union(*GROUPS.values())
 
 
 def under_xdist() -> bool:
@@ -130,6 +128,7 @@ def _start_demo(request: pytest.FixtureRequest, factory: pytest.TempPathFactory)
 
 
 BACKGROUND = {"teacher_run_dir": _start_teacher, "distilled": _start_distilled, "demo_run": _start_demo}
+assert set(BACKGROUND) == GROUPS["background"]
 
 
 class BackgroundRuns:
