@@ -3,7 +3,8 @@
 DAgger and BC modes (the shipped recipe) and the ablations of our DAgger (ABLATIONS). Every rollout env is the
 teacher's env with DAgger's uniform levels, the student sees proprioception only. Each student lands in
 OUT_DIR/<system>/ as a checkpoint `train.py eval` scores; OUT_DIR/distillers.json gets env steps, wall-clock
-(compiling included) and samples/s per system.
+(compiling included) and samples/s per system, and for rsl_rl's and ours the steady rollout rate: env steps per
+second of an iteration's rollout with the teacher's relabelling (the median after the first iteration).
 
 Usage (GPU): python3 benchmarks/distillers.py --teacher checkpoints/teacher --out-dir runs/distillers
     then: python train.py eval --policy runs/distillers/* --full --split test
@@ -13,6 +14,7 @@ CPU check:   python benchmarks/distillers.py --teacher checkpoints/teacher --num
 from __future__ import annotations
 
 import argparse
+import csv
 import dataclasses
 import functools
 import json
@@ -47,14 +49,47 @@ def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path) -> di
     iterations = max(1, args.budget // (args.num_envs * steps_per_env))
     t0 = time.perf_counter()
     env = RslVecEnv(rollout_env(teacher), args.num_envs, seed=args.seed)
-    cfg = rsl_runs.distillation(teacher, kind, num_steps_per_env=steps_per_env)
+    cfg = rsl_runs.distillation(
+        teacher, kind, steps_per_env, num_learning_epochs=args.rsl_epochs, obs_normalization=args.rsl_normalize
+    )
     device = "cuda:0" if env.device.startswith("cuda") else "cpu"
     runner = DistillationRunner(env, cfg, log_dir=str(out / "log"), device=device)
     runner.load(str(rsl_teacher.convert(teacher_dir, out / "log" / "teacher.pt")))
+    collect_s = rollout_times(runner)
     runner.learn(iterations, init_at_random_ep_len=True)
     wall = time.perf_counter() - t0
-    save_rsl_student(out / f"rsl_{kind}", cfg["student"], runner.alg.get_policy(), teacher.run)
-    return {"env_steps": iterations * args.num_envs * steps_per_env, "wall_s": wall, "iterations": iterations}
+    save_rsl_student(out / f"rsl_{kind}{args.tag}", cfg["student"], runner.alg.get_policy(), teacher.run)
+    return {
+        "env_steps": iterations * args.num_envs * steps_per_env,
+        "wall_s": wall,
+        "iterations": iterations,
+        "collect_samples_per_s": steady_rate(args.num_envs * steps_per_env, collect_s),
+        "epochs": args.rsl_epochs,
+        "obs_normalization": args.rsl_normalize,
+    }
+
+
+def rollout_times(runner) -> list[float]:
+    """A list that fills with each iteration's rollout seconds as an rsl_rl runner learns: the `collect_time` its
+    loop measures and hands to its logger (rsl_rl keeps no record of it: its logger only prints and plots it)."""
+    times: list[float] = []
+    log = runner.logger.log
+
+    def record(**kw):
+        times.append(kw["collect_time"])
+        return log(**kw)
+
+    runner.logger.log = record
+    return times
+
+
+def steady_rate(steps: int, seconds: list[float]) -> float:
+    """Env steps per second of a rollout of `steps` steps, from each iteration's rollout time: the median over
+    the iterations after the first (which compiles), or the first alone when there is no other."""
+    import statistics
+
+    timed = seconds[1:] or seconds
+    return steps / statistics.median(timed) if timed else math.nan
 
 
 def run_brax_bc(teacher, args, out: pathlib.Path) -> dict:
@@ -92,7 +127,7 @@ def run_brax_bc(teacher, args, out: pathlib.Path) -> dict:
     )
     jax.block_until_ready(params)
     wall = time.perf_counter() - t0
-    save_brax_student(out / "brax_bc", network, params, teacher.run)
+    save_brax_student(out / f"brax_bc{args.tag}", network, params, teacher.run)
     return {"env_steps": steps * args.num_envs * demo_length, "wall_s": wall, "iterations": steps}
 
 
@@ -123,14 +158,21 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path) -> dict:
 
     from student import train as student_train
 
-    run_dir = out / "log" / system
+    run_dir = out / "log" / f"{system}{args.tag}"
     cfg = ours_config(system, teacher_dir, args, run_dir)
     t0 = time.perf_counter()
     summary = student_train.run(cfg)
     wall = time.perf_counter() - t0
     pick = "final" if system == "ours_last_iterate" or not (run_dir / "best").is_dir() else "best"
-    shutil.copytree(run_dir / pick, out / system, dirs_exist_ok=True)
-    return {"env_steps": float(summary["env_steps"]), "wall_s": wall, "iterations": cfg.dagger.iterations}
+    shutil.copytree(run_dir / pick, out / f"{system}{args.tag}", dirs_exist_ok=True)
+    with open(run_dir / "metrics.csv", newline="") as f:
+        collect_s = [float(r["time/collect_s"]) for r in csv.DictReader(f) if r.get("time/collect_s")]
+    return {
+        "env_steps": float(summary["env_steps"]),
+        "wall_s": wall,
+        "iterations": cfg.dagger.iterations,
+        "collect_samples_per_s": steady_rate(cfg.num_envs * cfg.dagger.rollout_length, collect_s),
+    }
 
 
 def main() -> None:
@@ -142,6 +184,13 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=4096)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--tiny", action="store_true", help="short rollouts and fits: a CPU check of the script")
+    parser.add_argument(
+        "--rsl-epochs", type=int, default=2, help="rsl_rl Distillation's epochs per update (Isaac Lab: 2)"
+    )
+    parser.add_argument(
+        "--rsl-normalize", action="store_true", help="rsl_rl's empirical normalizer on the student's input"
+    )
+    parser.add_argument("--tag", default="", help="suffix of the systems' names in OUT_DIR (a tuning variant)")
     args = parser.parse_args()
 
     from teacher.checkpoint import load_teacher
@@ -160,9 +209,10 @@ def main() -> None:
         else:
             row = run_ours(system, args.teacher, args, out)
         row["samples_per_s"] = row["env_steps"] / row["wall_s"] if row["wall_s"] > 0 else math.nan
-        results[system] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed}
+        name = f"{system}{args.tag}"
+        results[name] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed}
         results_path.write_text(json.dumps(results, indent=1))  # after every system: a cut-off call keeps the rest
-        print(json.dumps({system: results[system]}), flush=True)
+        print(json.dumps({name: results[name]}), flush=True)
 
 
 if __name__ == "__main__":

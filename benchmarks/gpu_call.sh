@@ -10,7 +10,7 @@
 #   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
 #                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
-#                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000)
+#                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm)
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
@@ -51,7 +51,7 @@ if [ "$mode" = distillers ]; then
       --systems "$system" ${DISTILL_FLAGS:-} 2>&1 | tr '\r' '\n' \
       | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' | tee -a "$log"
   done
-  (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_mlp rsl_rnn brax_bc ours_* 2>/dev/null))
+  (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_* brax_bc* ours_* 2>/dev/null))
   tar tvf "$OUT/distillers.tar" | tee -a "$log"
   exit 0
 fi

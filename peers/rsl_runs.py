@@ -49,13 +49,22 @@ def ppo(num_steps_per_env: int = 24) -> dict[str, Any]:
     }
 
 
-def distillation(teacher: Teacher, student: Student = "mlp", num_steps_per_env: int = 120) -> dict[str, Any]:
+def distillation(
+    teacher: Teacher,
+    student: Student = "mlp",
+    num_steps_per_env: int = 120,
+    num_learning_epochs: int = 2,
+    obs_normalization: bool = False,
+) -> dict[str, Any]:
     """rsl_rl's Distillation of `teacher` (the project's, as peers.rsl_teacher.TeacherModel) into a blind student
-    on the "policy" group (proprioception only; the recurrent student carries its own memory)."""
+    on the "policy" group (proprioception only; the recurrent student carries its own memory). The defaults are
+    Isaac Lab's; `obs_normalization` turns on rsl_rl's empirical normalizer of the student's input (Isaac Lab's
+    envs scale some observations by hand, this one reports raw SI units)."""
     model: dict[str, Any] = {
         "class_name": "MLPModel" if student == "mlp" else "RNNModel",
         "hidden_dims": [128, 128, 128],
         "activation": "elu",
+        "obs_normalization": obs_normalization,
         "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 0.1},
     }
     if student == "rnn":
@@ -68,7 +77,7 @@ def distillation(teacher: Teacher, student: Student = "mlp", num_steps_per_env: 
         "teacher": rsl_teacher.model_config(teacher),
         "algorithm": {
             "class_name": "Distillation",
-            "num_learning_epochs": 2,
+            "num_learning_epochs": num_learning_epochs,
             "learning_rate": 1e-3,
             "gradient_length": 15,
         },

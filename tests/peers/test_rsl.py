@@ -5,6 +5,7 @@ rsl_rl's own ONNX exporter is scored by the CPU suite."""
 from __future__ import annotations
 
 import pathlib
+import sys
 
 import jax.numpy as jnp
 import numpy as np
@@ -15,6 +16,9 @@ from envs import observations
 from peers import rsl_teacher
 from teacher.checkpoint import load_teacher
 from tests.helpers import twin_observations
+
+sys.path.insert(0, str(pathlib.Path(__file__).parents[2] / "benchmarks"))
+import distillers  # noqa: E402
 
 SHIPPED_TEACHER = pathlib.Path(__file__).parents[2] / "checkpoints" / "teacher"
 
@@ -73,8 +77,9 @@ def test_the_adapter_steps_without_resetting_and_reports_time_outs(vec_env) -> N
 
 @pytest.mark.slow
 def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pathlib.Path, tmp_path) -> None:
-    """rsl_rl's own runners, unchanged: one PPO iteration, then one Distillation iteration from the project's
-    teacher (converted to an rsl_rl checkpoint and loaded the way rsl_rl loads an RL run's policy)."""
+    """rsl_rl's own runners, unchanged: one PPO iteration, then two Distillation iterations (the student's input
+    normalized) from the project's teacher (converted to an rsl_rl checkpoint and loaded the way rsl_rl loads an RL
+    run's policy)."""
     from rsl_rl.runners import DistillationRunner, OnPolicyRunner
 
     from peers import rsl_runs
@@ -103,14 +108,17 @@ def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pa
     assert out.returncode == 0 and "rsl_ppo.onnx" in out.stdout, out.stderr[-2000:]
 
     teacher = load_teacher(dummy_teacher)
-    cfg = rsl_runs.distillation(teacher, "rnn", num_steps_per_env=15)
+    cfg = rsl_runs.distillation(teacher, "rnn", num_steps_per_env=15, obs_normalization=True)  # normalizer saved too
     runner = DistillationRunner(vec_env, cfg, log_dir=None, device="cpu")
     runner.load(str(rsl_teacher.convert(dummy_teacher, tmp_path / "teacher.pt")))
     student, teacher_weights = _flat(runner.alg.student), _flat(runner.alg.teacher)
     losses = []
     runner.iteration_callbacks.append(lambda r, it, loss, stats: losses.append(loss["behavior"]))
+    rollout_s = distillers.rollout_times(runner)  # what benchmarks/distillers.py reads its rollout rate from
     runner.learn(2)
     assert len(losses) == 2 and all(np.isfinite(losses))
+    assert len(rollout_s) == 2 and all(t > 0 for t in rollout_s)
+    assert distillers.steady_rate(30, rollout_s) == 30 / rollout_s[1]
     assert not torch.equal(student, _flat(runner.alg.student))
     assert torch.equal(teacher_weights, _flat(runner.alg.teacher))  # the teacher only labels
     obs = vec_env.get_observations()
