@@ -20,6 +20,7 @@ import functools
 import json
 import math
 import pathlib
+import statistics
 import sys
 import time
 
@@ -38,7 +39,7 @@ def rollout_env(teacher):
     return rollout_env_config(teacher.run.env, DaggerConfig())
 
 
-def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path) -> dict:
+def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path, name: str) -> dict:
     from rsl_rl.runners import DistillationRunner
 
     from peers import rsl_runs, rsl_teacher
@@ -58,7 +59,7 @@ def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path) -> di
     collect_s = rollout_times(runner)
     runner.learn(iterations, init_at_random_ep_len=True)
     wall = time.perf_counter() - t0
-    save_rsl_student(out / f"rsl_{kind}{args.tag}", cfg["student"], runner.alg.get_policy(), teacher.run)
+    save_rsl_student(out / name, cfg["student"], runner.alg.get_policy(), teacher.run)
     return {
         "env_steps": iterations * args.num_envs * steps_per_env,
         "wall_s": wall,
@@ -86,13 +87,11 @@ def rollout_times(runner) -> list[float]:
 def steady_rate(steps: int, seconds: list[float]) -> float:
     """Env steps per second of a rollout of `steps` steps, from each iteration's rollout time: the median over
     the iterations after the first (which compiles), or the first alone when there is no other."""
-    import statistics
-
     timed = seconds[1:] or seconds
     return steps / statistics.median(timed) if timed else math.nan
 
 
-def run_brax_bc(teacher, args, out: pathlib.Path) -> dict:
+def run_brax_bc(teacher, args, out: pathlib.Path, name: str) -> dict:
     import jax
     from brax.training.agents.bc import networks as bc_networks
     from brax.training.agents.bc import train as bc
@@ -127,7 +126,7 @@ def run_brax_bc(teacher, args, out: pathlib.Path) -> dict:
     )
     jax.block_until_ready(params)
     wall = time.perf_counter() - t0
-    save_brax_student(out / f"brax_bc{args.tag}", network, params, teacher.run)
+    save_brax_student(out / name, network, params, teacher.run)
     return {"env_steps": steps * args.num_envs * demo_length, "wall_s": wall, "iterations": steps}
 
 
@@ -153,18 +152,18 @@ def ours_config(system: str, teacher_dir: str, args, run_dir: pathlib.Path):
                       seed=args.seed)  # fmt: skip
 
 
-def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path) -> dict:
+def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) -> dict:
     import shutil
 
     from student import train as student_train
 
-    run_dir = out / "log" / f"{system}{args.tag}"
+    run_dir = out / "log" / name
     cfg = ours_config(system, teacher_dir, args, run_dir)
     t0 = time.perf_counter()
     summary = student_train.run(cfg)
     wall = time.perf_counter() - t0
     pick = "final" if system == "ours_last_iterate" or not (run_dir / "best").is_dir() else "best"
-    shutil.copytree(run_dir / pick, out / f"{system}{args.tag}", dirs_exist_ok=True)
+    shutil.copytree(run_dir / pick, out / name, dirs_exist_ok=True)
     with open(run_dir / "metrics.csv", newline="") as f:
         collect_s = [float(r["time/collect_s"]) for r in csv.DictReader(f) if r.get("time/collect_s")]
     return {
@@ -201,15 +200,15 @@ def main() -> None:
     results_path = out / "distillers.json"
     results = json.loads(results_path.read_text()) if results_path.is_file() else {}
     for system in args.systems:
-        print(f"=== {system}", flush=True)
+        name = f"{system}{args.tag}"  # its student's directory in OUT_DIR and its key in distillers.json
+        print(f"=== {name}", flush=True)
         if system.startswith("rsl_"):
-            row = run_rsl(system.removeprefix("rsl_"), args.teacher, teacher, args, out)
+            row = run_rsl(system.removeprefix("rsl_"), args.teacher, teacher, args, out, name)
         elif system == "brax_bc":
-            row = run_brax_bc(teacher, args, out)
+            row = run_brax_bc(teacher, args, out, name)
         else:
-            row = run_ours(system, args.teacher, args, out)
+            row = run_ours(system, args.teacher, args, out, name)
         row["samples_per_s"] = row["env_steps"] / row["wall_s"] if row["wall_s"] > 0 else math.nan
-        name = f"{system}{args.tag}"
         results[name] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed}
         results_path.write_text(json.dumps(results, indent=1))  # after every system: a cut-off call keeps the rest
         print(json.dumps({name: results[name]}), flush=True)
