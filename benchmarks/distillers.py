@@ -28,7 +28,8 @@ sys.path[:0] = [str(pathlib.Path(__file__).parents[1])]  # the repo root (no ins
 
 # The ablations that explain our DAgger's difference from the peers, each one change to the shipped recipe:
 # no aggregation (the buffer holds only the newest iteration, as rsl_rl's Distillation and brax's bc), the last
-# iterate instead of the best, no history (one frame, no temporal convolutions), no latent loss.
+# iterate instead of the best (an ours_dagger run fills that row too: its final iterate), no history (one frame,
+# no temporal convolutions), no latent loss.
 ABLATIONS = ("ours_no_aggregation", "ours_last_iterate", "ours_no_history", "ours_no_latent")
 SYSTEMS = ("rsl_mlp", "rsl_rnn", "brax_bc", "ours_dagger", "ours_gru", "ours_bc", *ABLATIONS)  # ours_gru: a GRU encoder
 
@@ -164,6 +165,9 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
     wall = time.perf_counter() - t0
     pick = "final" if system == "ours_last_iterate" or not (run_dir / "best").is_dir() else "best"
     shutil.copytree(run_dir / pick, out / name, dirs_exist_ok=True)
+    if system == "ours_dagger" and (run_dir / "final").is_dir():
+        # the last-iterate ablation is this very run under the other selection rule: same data, same seed
+        shutil.copytree(run_dir / "final", out / last_iterate_name(name), dirs_exist_ok=True)
     with open(run_dir / "metrics.csv", newline="") as f:
         collect_s = [float(r["time/collect_s"]) for r in csv.DictReader(f) if r.get("time/collect_s")]
     return {
@@ -172,6 +176,11 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
         "iterations": cfg.dagger.iterations,
         "collect_samples_per_s": steady_rate(cfg.num_envs * cfg.dagger.rollout_length, collect_s),
     }
+
+
+def last_iterate_name(dagger_name: str) -> str:
+    """The row an ours_dagger run also fills: ours_dagger<tag> -> ours_last_iterate<tag>."""
+    return "ours_last_iterate" + dagger_name.removeprefix("ours_dagger")
 
 
 def main() -> None:
@@ -210,6 +219,8 @@ def main() -> None:
             row = run_ours(system, args.teacher, args, out, name)
         row["samples_per_s"] = row["env_steps"] / row["wall_s"] if row["wall_s"] > 0 else math.nan
         results[name] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed}
+        if system == "ours_dagger" and (out / last_iterate_name(name)).is_dir():
+            results[last_iterate_name(name)] = {**results[name], "from": name}
         results_path.write_text(json.dumps(results, indent=1))  # after every system: a cut-off call keeps the rest
         print(json.dumps({name: results[name]}), flush=True)
 

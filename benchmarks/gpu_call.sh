@@ -10,7 +10,8 @@
 #   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
 #                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
-#                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm)
+#                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm;
+#                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order)
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
@@ -44,11 +45,20 @@ if [ "$mode" = distillers ]; then
   d=/tmp/distillers
   rm -rf $d  # (as $run above)
   deadline=$(( $(date +%s) + minutes ))
-  for system in ${SYSTEMS:-rsl_mlp rsl_rnn ours_dagger}; do  # one process each: a failing peer stops only its row
+  # JOBS: ';'-separated "SYSTEM FLAGS..." (e.g. "rsl_mlp --rsl-normalize --tag _norm; ours_dagger --seed 1 --tag _s1"),
+  # by default each of SYSTEMS with DISTILL_FLAGS
+  if [ -z "${JOBS:-}" ]; then
+    JOBS=""
+    for system in ${SYSTEMS:-rsl_mlp rsl_rnn ours_dagger}; do JOBS="$JOBS$system ${DISTILL_FLAGS:-};"; done
+  fi
+  IFS=';' read -ra jobs <<< "$JOBS"
+  for job in "${jobs[@]}"; do  # one process each: a failing peer stops only its row
+    read -ra words <<< "$job"
+    [ "${#words[@]}" -gt 0 ] || continue
     left=$(( deadline - $(date +%s) ))
     [ "$left" -gt 30 ] || break
     timeout "$left" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d \
-      --systems "$system" ${DISTILL_FLAGS:-} 2>&1 | tr '\r' '\n' \
+      --systems "${words[@]}" 2>&1 | tr '\r' '\n' \
       | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' | tee -a "$log"
   done
   (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_* brax_bc* ours_* 2>/dev/null))

@@ -33,3 +33,4 @@ def test_each_ablation_changes_one_thing_of_the_recipe() -> None:
     assert no_agg.buffer_frames == 4096 * no_agg.rollout_length and not no_agg.reservoir
     assert runs["ours_bc"].dagger.mode == "bc"
     assert dataclasses.replace(runs["ours_gru"].network, encoder="tcn") == recipe.network
+    assert distillers.last_iterate_name("ours_dagger_s1") == "ours_last_iterate_s1"  # the row its final fills
