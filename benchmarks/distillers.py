@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
+import filecmp
 import functools
 import json
 import math
@@ -201,6 +202,8 @@ def main() -> None:
     parser.add_argument("--tag", default="", help="suffix of the systems' names in OUT_DIR (a tuning variant)")
     args = parser.parse_args()
 
+    import jax
+
     from teacher.checkpoint import load_teacher
 
     teacher = load_teacher(args.teacher)
@@ -218,9 +221,13 @@ def main() -> None:
         else:
             row = run_ours(system, args.teacher, args, out, name)
         row["samples_per_s"] = row["env_steps"] / row["wall_s"] if row["wall_s"] > 0 else math.nan
-        results[name] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed}
+        device = jax.devices()[0].device_kind  # the card: wall-clock and rates compare only within one
+        results[name] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed, "device": device}
         if system == "ours_dagger" and (out / last_iterate_name(name)).is_dir():
-            results[last_iterate_name(name)] = {**results[name], "from": name}
+            last = out / last_iterate_name(name)
+            same = filecmp.cmp(last / "params.msgpack", out / name / "params.msgpack", shallow=False)
+            # when the best iterate is the last one the row is the same student: its scores are the dagger row's
+            results[last.name] = {**results[name], "from": name, **({"identical_to": name} if same else {})}
         results_path.write_text(json.dumps(results, indent=1))  # after every system: a cut-off call keeps the rest
         print(json.dumps({name: results[name]}), flush=True)
 

@@ -34,3 +34,31 @@ def test_each_ablation_changes_one_thing_of_the_recipe() -> None:
     assert runs["ours_bc"].dagger.mode == "bc"
     assert dataclasses.replace(runs["ours_gru"].network, encoder="tcn") == recipe.network
     assert distillers.last_iterate_name("ours_dagger_s1") == "ours_last_iterate_s1"  # the row its final fills
+
+
+def test_table_pools_seeds_and_scores_identical_students_once() -> None:
+    import distillers_table
+
+    runs = {
+        "ours_dagger": {"seed": 0, "env_steps": 6e6, "wall_s": 100.0, "device": "A"},
+        "ours_dagger_s1": {"seed": 1, "env_steps": 6e6, "wall_s": 140.0, "device": "B"},
+        "ours_last_iterate_s1": {"seed": 1, "env_steps": 6e6, "wall_s": 140.0, "device": "B"},
+        "ours_last_iterate_s2": {"seed": 2, "env_steps": 6e6, "wall_s": 120.0, "identical_to": "ours_dagger_s2"},
+    }
+    total = {"episodes": 100, "progress_m": 3.0}
+    full = {
+        "teacher": {**total, "success_rate": 0.9},
+        "ours_dagger": {**total, "success_rate": 0.8},
+        "ours_dagger_s1": {**total, "success_rate": 0.9},
+        "ours_dagger_s2": {**total, "success_rate": 0.7},
+        "ours_last_iterate_s1": {**total, "success_rate": 0.6},
+    }
+    assert distillers_table.system_of("rsl_mlp_norm_e8_s12") == "rsl_mlp_norm_e8"
+    s = distillers_table.score(["ours_dagger", "ours_dagger_s1"], runs, full)
+    assert (s["seeds"], s["min"], s["max"]) == (2, 0.8, 0.9) and abs(s["mean"] - 0.85) < 1e-12
+    assert s["pooled"][0] < 0.85 < s["pooled"][1]
+    last = distillers_table.score(["ours_last_iterate_s1", "ours_last_iterate_s2"], runs, full)
+    assert abs(last["mean"] - 0.65) < 1e-12  # seed 2's final iterate is seed 2's best: scored as that run
+    assert distillers_table.speed([runs["ours_dagger"], runs["ours_dagger_s1"]], "B")["wall_s"] == 140.0
+    rows = distillers_table.table(runs, full, {}, "B")
+    assert rows[2].startswith("| ours_dagger | 0,1 |") and "94.4%" in rows[2]  # best mean first, share of teacher

@@ -1,0 +1,131 @@
+"""The distillers table from benchmarks/distillers.py's runs and the CPU suite's scores of their students: one row
+per system (its seeds pooled: a run named `<system>_s<seed>` is seed <seed> of <system>), the mean success over
+seeds with the seeds' range and the pooled Wilson interval, progress, and the speed columns of the runs on one
+card (wall-clock and rates compare only within a card).
+
+Usage: python benchmarks/distillers_table.py --runs A/distillers.json B/distillers.json \\
+           --full FULL_A/suite.json FULL_B/suite.json [--default DEF/suite.json] [--card "NVIDIA H200"]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import pathlib
+import re
+import statistics
+import sys
+
+sys.path[:0] = [str(pathlib.Path(__file__).parents[1])]  # the repo root (no install needed)
+
+from evaluation.stats import wilson_interval  # noqa: E402
+
+SEED_TAG = re.compile(r"_s\d+$")
+
+
+def system_of(run_name: str) -> str:
+    """`ours_dagger_s2` -> `ours_dagger`: the seed tag distillers.py's --tag gives a run is not part of its row."""
+    return SEED_TAG.sub("", run_name)
+
+
+def merge_totals(paths: list[str]) -> dict[str, dict]:
+    """Each policy's suite totals from several suite.json files (later files win; the teacher may be in any)."""
+    totals: dict[str, dict] = {}
+    for path in paths:
+        for t in json.loads(pathlib.Path(path).read_text())["totals"]:
+            totals[t["policy"]] = t
+    return totals
+
+
+def scored_as(name: str, runs: dict[str, dict], totals: dict[str, dict]) -> dict | None:
+    """The suite's totals of run `name`, or of the run whose student it is byte for byte (`identical_to`)."""
+    return totals.get(name) or totals.get(runs[name].get("identical_to", ""))
+
+
+def score(names: list[str], runs: dict[str, dict], totals: dict[str, dict]) -> dict | None:
+    """Mean, range and pooled interval of the success of the runs `names` that the suite scored."""
+    scored = [t for t in (scored_as(n, runs, totals) for n in names) if t is not None]
+    if not scored:
+        return None
+    rates = [t["success_rate"] for t in scored]
+    n = sum(t["episodes"] for t in scored)
+    successes = round(sum(t["success_rate"] * t["episodes"] for t in scored))
+    return {
+        "seeds": len(scored),
+        "mean": statistics.fmean(rates),
+        "min": min(rates),
+        "max": max(rates),
+        "pooled": wilson_interval(successes, n),
+        "progress": statistics.fmean(t["progress_m"] for t in scored),
+    }
+
+
+def speed(runs: list[dict], card: str) -> dict:
+    """Median wall-clock and rates of the runs on `card` (else of all runs, with their card named)."""
+    on_card = [r for r in runs if r.get("device") == card] or runs
+    cards = sorted({r.get("device", "?") for r in on_card})
+
+    def median(key: str) -> float | None:
+        values = [r[key] for r in on_card if r.get(key) is not None]
+        return statistics.median(values) if values else None
+
+    return {
+        "env_steps": median("env_steps"),
+        "wall_s": median("wall_s"),
+        "rollout": median("collect_samples_per_s"),
+        "runs": len(on_card),
+        "card": "" if cards == [card] else ", ".join(cards),
+    }
+
+
+def fmt_score(s: dict | None, teacher: float | None) -> str:
+    if s is None:
+        return "-"
+    spread = f" ({s['min']:.3f}-{s['max']:.3f})" if s["seeds"] > 1 else ""
+    share = f", {s['mean'] / teacher:.1%}" if teacher else ""
+    lo, hi = s["pooled"]
+    return f"{s['mean']:.3f}{spread} [{lo:.2f}, {hi:.2f}]{share} / {s['progress']:.2f} m"
+
+
+def table(runs: dict[str, dict], full: dict[str, dict], default: dict[str, dict], card: str) -> list[str]:
+    groups: dict[str, list[str]] = collections.defaultdict(list)
+    for name in runs:
+        groups[system_of(name)].append(name)
+    teacher_full = full.get("teacher", {}).get("success_rate")
+    teacher_default = default.get("teacher", {}).get("success_rate")
+    lines = [
+        "| system | seeds | env steps | wall-clock | rollout + relabel samples/s | default: success / progress "
+        "| full: success (seeds' range) [pooled 95%], of teacher / progress |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    order = sorted(groups, key=lambda g: -(score(groups[g], runs, full) or {"mean": -1})["mean"])
+    for system in order:
+        names = sorted(groups[system])
+        sp = speed([runs[n] for n in names], card)
+        f, d = score(names, runs, full), score(names, runs, default)
+        seeds = ",".join(str(runs[n]["seed"]) for n in names if scored_as(n, runs, full)) or "-"
+        wall = f"{sp['wall_s']:.1f} s" + (f" ({sp['card']})" if sp["card"] else "")
+        rollout = f"{sp['rollout']:,.0f}" if sp["rollout"] else "-"
+        lines.append(
+            f"| {system} | {seeds} | {sp['env_steps'] / 1e6:.2f}M | {wall} | {rollout} "
+            f"| {fmt_score(d, teacher_default)} | {fmt_score(f, teacher_full)} |"
+        )
+    return lines
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", nargs="+", required=True, help="distillers.json files")
+    parser.add_argument("--full", nargs="+", required=True, help="suite.json files of `train.py eval --full`")
+    parser.add_argument("--default", nargs="*", default=[], help="suite.json files of the default suite")
+    parser.add_argument("--card", default="NVIDIA H200", help="the card whose runs give the speed columns")
+    args = parser.parse_args()
+    runs: dict[str, dict] = {}
+    for path in args.runs:
+        runs.update(json.loads(pathlib.Path(path).read_text()))
+    print("\n".join(table(runs, merge_totals(args.full), merge_totals(args.default), args.card)))
+
+
+if __name__ == "__main__":
+    main()
