@@ -2,20 +2,34 @@
 twin the evaluation suite runs).
 
 Imports the shared layer (common) only; nothing here imports evaluation, teacher or student.
+
+The MJX env (`Go1Env`, `State`) is imported on first use, not with the package: `mujoco.mjx` takes most of a
+second to import, and the CPU evaluation suite, which imports this package in its main process and in every
+worker, runs C MuJoCo and never needs it.
 """
 
-import contextlib as _contextlib
-import io as _io
+from typing import TYPE_CHECKING
 
-# Without the warp-lang wheel (not a dependency: this project runs MJX's JAX implementation) `mujoco.mjx`, and brax,
-# which imports it, print "Failed to import warp" / "mujoco_warp" on stdout at their first import. Every module of
-# the project that reaches MuJoCo imports this package first, so the first import happens here, silenced.
-with _contextlib.redirect_stdout(_io.StringIO()):
-    from mujoco import mjx as _mjx  # noqa: F401
+from envs import _quiet_mjx  # noqa: F401  (installs the silencer before anything can import mujoco.mjx)
+from envs.config import EnvConfig, flat, rough, smoke, validate
+from envs.terrain import TERRAIN_NAMES, TerrainConfig, TerrainType
 
-from envs.config import EnvConfig, flat, rough, smoke, validate  # noqa: E402
-from envs.go1_env import Go1Env, State  # noqa: E402
-from envs.terrain import TERRAIN_NAMES, TerrainConfig, TerrainType  # noqa: E402
+if TYPE_CHECKING:
+    from envs.go1_env import Go1Env, State
+
+_LAZY = {"Go1Env": "envs.go1_env", "State": "envs.go1_env"}  # name -> the module that defines it
+
+
+def __getattr__(name: str) -> object:
+    """`envs.Go1Env` and `from envs import Go1Env` import envs.go1_env (and mujoco.mjx) at that point (PEP 562)."""
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(_LAZY[name]), name)
+        globals()[name] = value  # later lookups skip this function
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = [
     "TERRAIN_NAMES",

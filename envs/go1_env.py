@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx  # (first imported, silenced, by envs/__init__.py)
+from mujoco import mjx  # (its notice silenced: envs/_quiet_mjx.py)
 
 from envs import commands as commands_lib
 from envs import curriculum, geometry, observations, randomize, rewards, robot

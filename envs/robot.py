@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import pathlib
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-from mujoco import mjx
+
+if TYPE_CHECKING:
+    from mujoco import mjx
 
 ASSET = pathlib.Path(__file__).parent / "assets" / "go1.xml"
 
@@ -131,6 +134,8 @@ def to_mjx(model: mujoco.MjModel) -> mjx.Model:
     so MJX skips the MJCF's sensors, kept for viewers and plain-MuJoCo users: its accelerometer alone is one more
     RNE pass with every contact force, each substep (benchmarks/physics_profile.py prices it).
     """
+    from mujoco import mjx  # here, not at the top: the C MuJoCo twin imports this module and never needs mjx
+
     mx = mjx.put_model(model, impl="jax")
     return mx.replace(opt=mx.opt.replace(disableflags=mx.opt.disableflags | mjx.DisableBit.SENSOR))
 

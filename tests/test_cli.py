@@ -128,7 +128,7 @@ def test_eval_names_what_differs_between_the_policies_env_configs(
 
 def test_help_prints_no_import_noise() -> None:
     """mujoco.mjx and brax print "Failed to import warp" at their first import without warp-lang; envs/__init__.py
-    silences it, so no command (here --help, which imports every subcommand's config) shows it."""
+    silences it (envs/_quiet_mjx.py), so no command (here --help, which imports every subcommand's config) shows it."""
     out = train_cli("student", "--help", timeout=120)
     assert out.returncode == 0 and "--num-envs" in out.stdout
     assert "Failed to import" not in out.stdout + out.stderr
