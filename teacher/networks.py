@@ -1,7 +1,9 @@
 """Teacher networks (flax): privileged encoder -> latent z, policy on [clean proprio, z], critic on everything.
 
-Observations are normalized with running statistics (brax's acme `running_statistics`) before they enter any
-network; the statistics live in `TeacherParams.normalizer` and are saved with every checkpoint.
+Observations are normalized with running statistics before they enter any network; the statistics live in
+`TeacherParams.normalizer` and are saved with every checkpoint. PPO updates them with brax's acme
+`running_statistics` (teacher/ppo.py); their state here is `ObsStats`, a pytree of the same fields, so loading a
+teacher and running it (the CPU evaluation, the student's labels) never imports brax, which imports mujoco.mjx.
 
 `obs["privileged"]` starts with the clean proprioceptive slices (envs/observations.py layout); the encoder
 sees the rest (base velocity, height scan, contacts, friction, push, randomization parameters).
@@ -16,7 +18,6 @@ import flax.linen as nn
 import flax.struct
 import jax
 import jax.numpy as jnp
-from brax.training.acme import running_statistics
 
 from teacher.config import NetworkConfig
 
@@ -72,11 +73,32 @@ class ActorCritic(nn.Module):
 
 
 @flax.struct.dataclass
+class Count:
+    """A sample count as two uint32 halves (brax's `UInt64`: counts past 2**32 without jax_enable_x64)."""
+
+    hi: jax.Array
+    lo: jax.Array
+
+
+@flax.struct.dataclass
+class ObsStats:
+    """Running mean and std of the privileged observation: brax's `RunningStatisticsState` field for field, in
+    its order (its static `mode` aside: Welford's, brax's default), so checkpoints written with brax's state
+    restore into it unchanged and teacher/ppo.py converts between the two for brax's update."""
+
+    mean: jax.Array
+    std: jax.Array
+    count: Count
+    summed_variance: jax.Array
+    std_eps: jax.Array
+
+
+@flax.struct.dataclass
 class TeacherParams:
     """Everything a trained teacher needs at inference: network weights and observation statistics."""
 
     network: dict
-    normalizer: running_statistics.RunningStatisticsState
+    normalizer: ObsStats
 
 
 def make_network(cfg: NetworkConfig, proprio_size: int, action_size: int) -> ActorCritic:
@@ -86,20 +108,30 @@ def make_network(cfg: NetworkConfig, proprio_size: int, action_size: int) -> Act
 
 def init_params(net: ActorCritic, key: jax.Array, obs_size: int) -> TeacherParams:
     """Fresh weights and empty (count 0) normalizer statistics."""
-    from brax.training.acme import specs
-
     weights = net.init(key, jnp.zeros((1, obs_size)))
-    normalizer = running_statistics.init_state(specs.Array((obs_size,), jnp.float32))
-    # brax leaves std_eps a Python float, which jit makes a weakly typed leaf; a resumed run reads it back
-    # strongly typed, so its update's signature differed and missed JAX's persistent compilation cache (33 s of
-    # compiling on a 2-core CPU). Strong from the start.
-    normalizer = normalizer.replace(std_eps=jnp.zeros((), jnp.float32))
-    return TeacherParams(network=weights, normalizer=normalizer)
+    return TeacherParams(network=weights, normalizer=init_obs_stats(obs_size))
+
+
+def init_obs_stats(obs_size: int) -> ObsStats:
+    """brax's `running_statistics.init_state` for a float32 vector of `obs_size` (mean 0, std 1, count 0).
+
+    std_eps is a float32 array where brax leaves a Python float, which jit makes a weakly typed leaf; a resumed
+    run reads it back strongly typed, so its update's signature differed and missed JAX's persistent compilation
+    cache (33 s of compiling on a 2-core CPU). Strong from the start."""
+    return ObsStats(
+        mean=jnp.zeros((obs_size,), jnp.float32),
+        std=jnp.ones((obs_size,), jnp.float32),
+        count=Count(hi=jnp.uint32(0), lo=jnp.uint32(0)),
+        summed_variance=jnp.zeros((obs_size,), jnp.float32),
+        std_eps=jnp.zeros((), jnp.float32),
+    )
 
 
 def normalize(params: TeacherParams, obs: jax.Array) -> jax.Array:
-    """Standardize with the running statistics, clipped to +-5 std (brax's default clip is off; rsl_rl clips)."""
-    return jnp.clip(running_statistics.normalize(obs, params.normalizer), -5.0, 5.0)
+    """Standardize with the running statistics, clipped to +-5 std (brax's default clip is off; rsl_rl clips):
+    `running_statistics.normalize`'s arithmetic, so the same program as when brax computed it."""
+    stats = params.normalizer
+    return jnp.clip((obs - stats.mean) / stats.std, -5.0, 5.0)
 
 
 def gaussian_log_prob(mean: jax.Array, log_std: jax.Array, x: jax.Array) -> jax.Array:

@@ -18,6 +18,7 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 import optax
+from brax.training import types as brax_types
 from brax.training.acme import running_statistics
 
 import envs
@@ -63,6 +64,26 @@ def adapt_learning_rate(lr: jax.Array, kl: jax.Array, desired_kl: float) -> jax.
     """rsl_rl's rule: /1.5 when KL > 2 desired, x1.5 when KL < desired / 2, kept in [1e-5, 1e-2]."""
     lr = jnp.where(kl > 2.0 * desired_kl, lr / 1.5, jnp.where(kl < 0.5 * desired_kl, lr * 1.5, lr))
     return jnp.clip(lr, 1e-5, 1e-2)
+
+
+def update_obs_stats(stats: networks.ObsStats, batch: jax.Array, std_min_value: float) -> networks.ObsStats:
+    """brax's running-statistics update (Welford's, batch dims first) of the teacher's normalizer, converted to
+    brax's state and back: networks.ObsStats keeps brax out of loading and running a teacher."""
+    state = running_statistics.RunningStatisticsState(
+        mean=stats.mean,
+        std=stats.std,
+        count=brax_types.UInt64(hi=stats.count.hi, lo=stats.count.lo),
+        summed_variance=stats.summed_variance,
+        std_eps=stats.std_eps,
+    )
+    new = running_statistics.update(state, batch, std_min_value=std_min_value)
+    return networks.ObsStats(
+        mean=new.mean,
+        std=new.std,
+        count=networks.Count(hi=new.count.hi, lo=new.count.lo),
+        summed_variance=new.summed_variance,
+        std_eps=new.std_eps,
+    )
 
 
 def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
@@ -137,7 +158,7 @@ def make_train(env: envs.Go1Env, run: TeacherRun) -> tuple[Callable, Callable]:
         # UPDATE NORMALIZER with this rollout, then evaluate the pre-update networks under it: the "old"
         # policy of the ratio and the values of GAE then see exactly the inputs the update trains on.
         flat = lambda x: x.reshape((run.batch_size, *x.shape[2:]))  # noqa: E731
-        normalizer = running_statistics.update(ts.params.normalizer, flat(traj.obs), std_min_value=1e-3)
+        normalizer = update_obs_stats(ts.params.normalizer, flat(traj.obs), std_min_value=1e-3)
         params = ts.params.replace(normalizer=normalizer)
         obs = networks.normalize(params, traj.obs)
         mean, log_std, value, _ = net.apply(params.network, obs)

@@ -18,7 +18,7 @@ from common import checkpoint as io
 from common.errors import CheckpointError, ConfigError
 from teacher import checkpoint, networks
 from teacher.config import NetworkConfig, PPOConfig, TeacherRun, validate
-from teacher.ppo import make_train
+from teacher.ppo import make_train, update_obs_stats
 from tests.toy import ToyEnv
 
 
@@ -81,17 +81,40 @@ def test_same_seed_same_params_after_two_updates() -> None:
 
 
 def test_normalizer_statistics() -> None:
+    """The teacher's own statistics state, updated by brax's running_statistics through teacher/ppo.py's
+    conversion, holds what brax's own state holds after the same updates, and normalizes with it."""
     rng = np.random.default_rng(0)
     x = rng.normal(3.0, 2.0, (4000, 5)).astype(np.float32)
-    state = running_statistics.init_state(specs.Array((5,), jnp.float32))
+    state = networks.init_obs_stats(5)
+    brax_state = running_statistics.init_state(specs.Array((5,), jnp.float32))
     for chunk in np.split(x, 4):
-        state = running_statistics.update(state, jnp.asarray(chunk), std_min_value=1e-3)
+        state = update_obs_stats(state, jnp.asarray(chunk), std_min_value=1e-3)
+        brax_state = running_statistics.update(brax_state, jnp.asarray(chunk), std_min_value=1e-3)
+    assert int(state.count.hi) == 0 and int(state.count.lo) == 4000
+    for name in ("mean", "std", "summed_variance"):
+        np.testing.assert_array_equal(np.asarray(getattr(state, name)), np.asarray(getattr(brax_state, name)))
     np.testing.assert_allclose(np.asarray(state.mean), x.mean(0), rtol=1e-4)
     np.testing.assert_allclose(np.asarray(state.std), x.std(0), rtol=1e-3)
     params = networks.TeacherParams(network={}, normalizer=state)
     z = np.asarray(networks.normalize(params, jnp.asarray(x)))
     np.testing.assert_allclose(z.mean(0), 0.0, atol=1e-3)
     assert np.abs(networks.normalize(params, jnp.full((1, 5), 1e6))).max() == 5.0  # clipped
+    z_brax = running_statistics.normalize(jnp.asarray(x), brax_state)
+    np.testing.assert_array_equal(z, np.asarray(jnp.clip(z_brax, -5.0, 5.0)))
+
+
+def test_the_normalizer_state_is_saved_as_brax_saved_its_own() -> None:
+    """Checkpoints written while the normalizer was brax's RunningStatisticsState restore into
+    networks.ObsStats: the same fields in the same order, of the same dtypes and shapes."""
+    ours = flax.serialization.to_state_dict(networks.init_obs_stats(5))
+    brax_state = running_statistics.init_state(specs.Array((5,), jnp.float32))
+    theirs = flax.serialization.to_state_dict(brax_state.replace(std_eps=jnp.zeros((), jnp.float32)))
+    assert jax.tree_util.tree_structure(ours) == jax.tree_util.tree_structure(theirs)
+    pytree_fields = [f.name for f in dataclasses.fields(brax_state) if f.metadata.get("pytree_node", True)]
+    assert [f.name for f in dataclasses.fields(networks.ObsStats)] == pytree_fields  # (the flattening order)
+    for a, b in zip(jax.tree.leaves(ours), jax.tree.leaves(theirs)):
+        assert (a.shape, a.dtype) == (b.shape, b.dtype)
+        np.testing.assert_array_equal(a, b)
 
 
 def test_checkpoint_round_trip_gives_identical_actions(tmp_path: pathlib.Path) -> None:
