@@ -12,6 +12,9 @@
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
 #                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm;
 #                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order)
+#   rsl_ppo MINUTES  rsl_rl's PPO teacher peer (benchmarks/rsl_ppo.py) for MINUTES, resuming the run carried in
+#                    .carry/rsl_ppo if there is one (PPO_FLAGS: extra flags), bringing back $OUT/rsl_ppo.tar: its
+#                    checkpoint, terrain, metrics.csv and policy.onnx (carry that folder, unpacked, into the next call)
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
@@ -40,7 +43,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
 rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
-case "$mode" in student|distillers|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
+case "$mode" in student|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
 if [ "$mode" = distillers ]; then
   d=/tmp/distillers
   rm -rf $d  # (as $run above)
@@ -63,6 +66,17 @@ if [ "$mode" = distillers ]; then
   done
   (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_* brax_bc* ours_* 2>/dev/null))
   tar tvf "$OUT/distillers.tar" | tee -a "$log"
+  exit 0
+fi
+if [ "$mode" = rsl_ppo ]; then
+  r=/tmp/rsl_ppo
+  rm -rf $r && mkdir -p $r  # (as $run above)
+  [ -d .carry/rsl_ppo ] && cp -r .carry/rsl_ppo/. $r/
+  python3 benchmarks/rsl_ppo.py --run-dir $r --minutes "$minutes" ${PPO_FLAGS:-} 2>&1 | tr '\r' '\n' \
+    | grep -E "Learning iteration|Total steps|Steps per second|Mean reward|terrain_level|resumed|^\{|Error|error" \
+    | tee -a "$log"
+  (cd $r && tar cf "$OUT/rsl_ppo.tar" $(ls -d model.pt terrain.npz metrics.csv policy.onnx* 2>/dev/null))
+  tar tvf "$OUT/rsl_ppo.tar" | tee -a "$log"
   exit 0
 fi
 if [ "$mode" = student ]; then

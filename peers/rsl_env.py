@@ -71,6 +71,17 @@ class RslVecEnv(VecEnv):
         }
         return self._groups(self.state.obs), to_torch(self.state.reward), to_torch(self.state.done), extras
 
+    def terrain(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Each env's terrain type and curriculum level [num_envs] (what a resumed run must restart on)."""
+        return to_torch(self.state.info["terrain_type"]).clone(), to_torch(self.state.info["terrain_level"]).clone()
+
+    def restart_on(self, terrain_type: torch.Tensor, level: torch.Tensor, seed: int) -> None:
+        """Start every env afresh on the given terrain types and curriculum levels: a resumed run keeps its
+        curriculum instead of starting again at level 0..max_init_level."""
+        keys = jax.random.split(jax.random.PRNGKey(seed), self.num_envs)
+        types, levels = (to_jax(x.to(torch.int32)) for x in (terrain_type, level))
+        self.state = jax.jit(jax.vmap(self.env.reset_to))(keys, types, levels)
+
     def _step_fn(self, state: envs.State, actions: jax.Array) -> tuple[envs.State, dict[str, jax.Array]]:
         state = jax.vmap(self.env.step)(state, actions)
         ended = jnp.maximum(jnp.sum(state.done), 1.0)

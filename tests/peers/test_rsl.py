@@ -76,6 +76,23 @@ def test_the_adapter_steps_without_resetting_and_reports_time_outs(vec_env) -> N
 
 
 @pytest.mark.slow
+def test_a_resumed_run_restarts_each_env_on_its_terrain_and_level(vec_env) -> None:
+    """What benchmarks/rsl_ppo.py saves and restores between calls: the curriculum's state, env by env."""
+    saved = vec_env.state
+    try:
+        types, levels = vec_env.terrain()
+        assert types.shape == levels.shape == (8,)
+        want_levels = torch.arange(8, dtype=torch.int32) % vec_env.env.cfg.terrain.num_levels
+        vec_env.restart_on(types, want_levels, seed=5)
+        got_types, got_levels = vec_env.terrain()
+        assert torch.equal(got_types, types.to(got_types.dtype)) and torch.equal(got_levels, want_levels)
+        assert torch.all(vec_env.episode_length_buf == 0)  # fresh episodes
+        vec_env.step(torch.zeros(8, 12))  # and they step
+    finally:
+        vec_env.state = saved
+
+
+@pytest.mark.slow
 def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pathlib.Path, tmp_path) -> None:
     """rsl_rl's own runners, unchanged: one PPO iteration, then two Distillation iterations (the student's input
     normalized) from the project's teacher (converted to an rsl_rl checkpoint and loaded the way rsl_rl loads an RL
