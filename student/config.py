@@ -66,6 +66,11 @@ class DaggerConfig:
     """Action and observation delay of the rollouts, drawn per episode from the whole physics steps in
     [lo, hi] [s] (env randomization.latency_s; e.g. 0 0.02): the student learns to walk with a real robot's
     delays while the teacher labels what it sees. (0, 0) keeps the teacher env's own setting."""
+    heading_prob: float | None = None
+    """Share of the rollouts' commands that hold a heading rather than a constant yaw rate (env
+    commands.heading_prob); None keeps the teacher env's (0.8). Lower gives the student more constant-yaw-rate
+    turning to learn from; the teacher was trained on both modes over the same ranges, so its labels stay in
+    distribution."""
     buffer_frames: int = 20_000_000
     """Capacity of the aggregation buffer in frames (a frame with its labels is ~0.4 KB)."""
     reservoir: bool = True
@@ -217,6 +222,11 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
     )
     check(run.save_buffer_mb >= 0, "save_buffer_mb", f"must be >= 0, got {run.save_buffer_mb}")
     check_range(d.latency_s, "dagger.latency_s")
+    check(
+        d.heading_prob is None or 0.0 <= d.heading_prob <= 1.0,
+        "dagger.heading_prob",
+        f"must be in [0, 1] (e.g. 0.5) or None (the teacher env's), got {d.heading_prob}",
+    )
     if env is not None:
         dt = env.physics.timestep
         steps = [x / dt for x in d.latency_s]
@@ -230,10 +240,13 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
 
 
 def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:
-    """The teacher's env as DAgger rolls it out: its terrain levels set by `d.levels` and its latency by
-    `d.latency_s` (nothing else differs, so the observations and the teacher's labels are those of training)."""
+    """The teacher's env as DAgger rolls it out: its terrain levels set by `d.levels`, its latency by
+    `d.latency_s` and its heading share by `d.heading_prob` (nothing else differs, so the observations and the
+    teacher's labels are those of training)."""
     if d.latency_s[1] > 0:
         env = dataclasses.replace(env, randomization=dataclasses.replace(env.randomization, latency_s=d.latency_s))
+    if d.heading_prob is not None:
+        env = dataclasses.replace(env, commands=dataclasses.replace(env.commands, heading_prob=d.heading_prob))
     if d.levels == "curriculum":
         return env
     terrain = dataclasses.replace(env.terrain, max_init_level=env.terrain.num_levels - 1)

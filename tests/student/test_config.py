@@ -29,6 +29,9 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
     delayed = rollout_env_config(cfg, DaggerConfig(latency_s=(0.0, 0.02)))
     assert delayed.randomization.latency_s == (0.0, 0.02)
     assert observations.layout(delayed) == observations.layout(cfg)  # the delay is not observed
+    turning = rollout_env_config(cfg, DaggerConfig(heading_prob=0.3))
+    assert turning.commands == dataclasses.replace(cfg.commands, heading_prob=0.3)
+    assert rollout_env_config(cfg, DaggerConfig(heading_prob=None)).commands == cfg.commands
 
 
 @pytest.mark.parametrize(
@@ -38,6 +41,7 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
         ({"mode": "x"}, "dagger.mode"),
         ({"levels": "hard"}, "dagger.levels"),
         ({"latency_s": (0.02, 0.0)}, "dagger.latency_s"),
+        ({"heading_prob": 1.5}, "dagger.heading_prob"),
     ],
 )
 def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
