@@ -94,10 +94,12 @@ def table(runs: dict[str, dict], full: dict[str, dict], default: dict[str, dict]
         groups[system_of(name)].append(name)
     teacher_full = full.get("teacher", {}).get("success_rate")
     teacher_default = default.get("teacher", {}).get("success_rate")
+    with_default = bool(default)  # (no default-suite files: no column)
     lines = [
-        "| system | seeds | env steps | wall-clock | rollout + relabel samples/s | default: success / progress "
-        "| full: success (seeds' range) [pooled 95%], of teacher / progress |",
-        "|---|---|---|---|---|---|---|",
+        "| system | seeds | env steps | wall-clock | rollout + relabel samples/s "
+        + ("| default: success / progress " if with_default else "")
+        + "| full: success (seeds' range) [pooled 95%], of teacher / progress |",
+        "|---|---|---|---|---|---|" + ("---|" if with_default else ""),
     ]
     order = sorted(groups, key=lambda g: -(score(groups[g], runs, full) or {"mean": -1})["mean"])
     for system in order:
@@ -107,9 +109,10 @@ def table(runs: dict[str, dict], full: dict[str, dict], default: dict[str, dict]
         seeds = ",".join(str(runs[n]["seed"]) for n in names if scored_as(n, runs, full)) or "-"
         wall = f"{sp['wall_s']:.1f} s" + (f" ({sp['card']})" if sp["card"] else "")
         rollout = f"{sp['rollout']:,.0f}" if sp["rollout"] else "-"
+        default_cell = f"| {fmt_score(d, teacher_default)} " if with_default else ""
         lines.append(
             f"| {system} | {seeds} | {sp['env_steps'] / 1e6:.2f}M | {wall} | {rollout} "
-            f"| {fmt_score(d, teacher_default)} | {fmt_score(f, teacher_full)} |"
+            f"{default_cell}| {fmt_score(f, teacher_full)} |"
         )
     return lines
 

@@ -62,3 +62,5 @@ def test_table_pools_seeds_and_scores_identical_students_once() -> None:
     assert distillers_table.speed([runs["ours_dagger"], runs["ours_dagger_s1"]], "B")["wall_s"] == 140.0
     rows = distillers_table.table(runs, full, {}, "B")
     assert rows[2].startswith("| ours_dagger | 0,1 |") and "94.4%" in rows[2]  # best mean first, share of teacher
+    assert all(row.count("|") == 7 for row in rows)  # no default-suite files: no default column
+    assert distillers_table.table(runs, full, full, "B")[2].count("|") == 8
