@@ -58,9 +58,10 @@ def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path, name:
     device = "cuda:0" if env.device.startswith("cuda") else "cpu"
     runner = DistillationRunner(env, cfg, log_dir=str(out / "log"), device=device)
     runner.load(str(rsl_teacher.convert(teacher_dir, out / "log" / "teacher.pt")))
-    collect_s = rollout_times(runner)
+    times = rsl_runs.iteration_times(runner)
     runner.learn(iterations, init_at_random_ep_len=True)
     wall = time.perf_counter() - t0
+    collect_s = [rollout for rollout, _ in times]
     save_rsl_student(out / name, cfg["student"], runner.alg.get_policy(), teacher.run)
     return {
         "env_steps": iterations * args.num_envs * steps_per_env,
@@ -70,20 +71,6 @@ def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path, name:
         "epochs": args.rsl_epochs,
         "obs_normalization": args.rsl_normalize,
     }
-
-
-def rollout_times(runner) -> list[float]:
-    """A list that fills with each iteration's rollout seconds as an rsl_rl runner learns: the `collect_time` its
-    loop measures and hands to its logger (rsl_rl keeps no record of it: its logger only prints and plots it)."""
-    times: list[float] = []
-    log = runner.logger.log
-
-    def record(**kw):
-        times.append(kw["collect_time"])
-        return log(**kw)
-
-    runner.logger.log = record
-    return times
 
 
 def steady_rate(steps: int, seconds: list[float]) -> float:

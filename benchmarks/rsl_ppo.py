@@ -40,20 +40,6 @@ def env_config(tiny: bool):
     return envs.smoke(cfg) if tiny else cfg
 
 
-def iteration_times(runner) -> list[tuple[float, float]]:
-    """A list that fills with each iteration's (rollout, learning) seconds as the runner learns (rsl_rl hands them
-    to its logger and keeps no record)."""
-    times: list[tuple[float, float]] = []
-    log = runner.logger.log
-
-    def record(**kw):
-        times.append((kw["collect_time"], kw["learn_time"]))
-        return log(**kw)
-
-    runner.logger.log = record
-    return times
-
-
 def save(runner, vec_env, run_dir: pathlib.Path, train_s: float) -> None:
     """The runner's checkpoint and the envs' terrain, each replaced atomically (a cut-off write leaves the last)."""
     import numpy as np
@@ -117,7 +103,7 @@ def main() -> None:
     train_s = resume(runner, vec_env, run_dir, args.seed)
     first = runner.current_learning_iteration is None
     steps_per_it = args.num_envs * train_cfg["num_steps_per_env"]
-    times = iteration_times(runner)
+    times = rsl_runs.iteration_times(runner)
     new_file = not (run_dir / "metrics.csv").is_file()
     with open(run_dir / "metrics.csv", "a", newline="") as f:
         writer = csv.DictWriter(f, FIELDS)

@@ -85,6 +85,21 @@ def distillation(
     }
 
 
+def iteration_times(runner: Any) -> list[tuple[float, float]]:
+    """A list that fills with each iteration's (rollout, learning) seconds as an rsl_rl runner learns: the
+    `collect_time` and `learn_time` its loop measures and hands to its logger (rsl_rl keeps no record of them: its
+    logger only prints and plots them)."""
+    times: list[tuple[float, float]] = []
+    log = runner.logger.log
+
+    def record(**kw: Any) -> None:
+        times.append((kw["collect_time"], kw["learn_time"]))
+        return log(**kw)
+
+    runner.logger.log = record
+    return times
+
+
 INPUTS = {"privileged": "privileged", "policy": "proprio"}  # an rsl_rl actor's group -> the contract's inputs
 
 

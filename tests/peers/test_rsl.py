@@ -131,10 +131,11 @@ def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pa
     student, teacher_weights = _flat(runner.alg.student), _flat(runner.alg.teacher)
     losses = []
     runner.iteration_callbacks.append(lambda r, it, loss, stats: losses.append(loss["behavior"]))
-    rollout_s = distillers.rollout_times(runner)  # what benchmarks/distillers.py reads its rollout rate from
+    times = rsl_runs.iteration_times(runner)  # what benchmarks/distillers.py reads its rollout rate from
     runner.learn(2)
+    rollout_s = [rollout for rollout, _ in times]
     assert len(losses) == 2 and all(np.isfinite(losses))
-    assert len(rollout_s) == 2 and all(t > 0 for t in rollout_s)
+    assert len(times) == 2 and all(t > 0 for pair in times for t in pair)
     assert distillers.steady_rate(30, rollout_s) == 30 / rollout_s[1]
     assert not torch.equal(student, _flat(runner.alg.student))
     assert torch.equal(teacher_weights, _flat(runner.alg.teacher))  # the teacher only labels
