@@ -41,16 +41,17 @@ def env_config(tiny: bool):
 
 
 def save(runner, vec_env, run_dir: pathlib.Path, train_s: float) -> None:
-    """The runner's checkpoint and the envs' terrain, each replaced atomically (a cut-off write leaves the last)."""
+    """The envs' terrain, then the runner's checkpoint, each replaced atomically (a cut-off write leaves the last;
+    a checkpoint always has a terrain file beside it)."""
     import numpy as np
 
-    tmp = run_dir / "model.pt.tmp"
-    runner.save(str(tmp), infos={"train_s": train_s})
-    os.replace(tmp, run_dir / "model.pt")
     types, levels = (x.cpu().numpy() for x in vec_env.terrain())
     with open(run_dir / "terrain.npz.tmp", "wb") as f:
         np.savez(f, terrain_type=types, level=levels)
     os.replace(run_dir / "terrain.npz.tmp", run_dir / "terrain.npz")
+    tmp = run_dir / "model.pt.tmp"
+    runner.save(str(tmp), infos={"train_s": train_s})
+    os.replace(tmp, run_dir / "model.pt")
 
 
 def resume(runner, vec_env, run_dir: pathlib.Path, seed: int) -> float:
@@ -60,8 +61,11 @@ def resume(runner, vec_env, run_dir: pathlib.Path, seed: int) -> float:
 
     if not (run_dir / "model.pt").is_file():
         return 0.0
-    infos = runner.load(str(run_dir / "model.pt"))
-    terrain = np.load(run_dir / "terrain.npz")
+    try:
+        infos = runner.load(str(run_dir / "model.pt"))
+        terrain = np.load(run_dir / "terrain.npz")
+    except Exception as e:  # a truncated or foreign file: torch's and NumPy's errors name neither the run nor the fix
+        raise SystemExit(f"{run_dir}: cannot resume ({type(e).__name__}: {e}); use a new --run-dir") from e
     if terrain["level"].shape != (vec_env.num_envs,):
         raise SystemExit(f"{run_dir}: saved with {terrain['level'].shape[0]} envs; resume with that --num-envs")
     # a fresh seed per resumption, or every call would replay the same episodes
