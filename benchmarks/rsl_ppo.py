@@ -7,7 +7,8 @@ optimizer, iteration) and each env's terrain type and level are written atomical
 one chunk and the next call (the same --run-dir) resumes with its curriculum. Each chunk appends a row to
 RUN_DIR/metrics.csv (iteration, env steps, training seconds over all calls with the compiling each call's first
 iteration does, that compiling, env-steps/s of the chunk, rollout share, mean terrain level, mean episode return)
-and exports the policy with rsl_rl's ONNX exporter to RUN_DIR/policy.onnx, which the CPU suite scores:
+and at the end of a call the policy goes through rsl_rl's ONNX exporter to RUN_DIR/policy.onnx, which the CPU
+suite scores:
 
 Usage (GPU):  python3 benchmarks/rsl_ppo.py --run-dir runs/rsl_ppo --minutes 8
     then:     python train.py eval --policy runs/rsl_ppo/policy.onnx --full --split test
@@ -129,7 +130,6 @@ def main() -> None:
             compile_s = per_it[0] - statistics.median(per_it[1:]) if starting and len(per_it) > 1 else 0.0
             train_s += rollout_s + learn_s
             save(runner, vec_env, run_dir, train_s)
-            rsl_runs.export_onnx(runner, cfg, run_dir / "policy.onnx")
             returns = list(runner.logger.step_buffers.get("Training/mean_reward", ()))  # episode returns
             writer.writerow({
                 "iteration": runner.current_learning_iteration + 1,
@@ -142,6 +142,8 @@ def main() -> None:
                 "mean_return": round(statistics.fmean(returns), 3) if returns else "",
             })  # fmt: skip
             f.flush()
+    if not first:  # once per call, not per chunk: a call cut off brings back nothing either way
+        rsl_runs.export_onnx(runner, cfg, run_dir / "policy.onnx")
     summary = {"iteration": 0 if first else runner.current_learning_iteration + 1, "train_s": round(train_s, 1),
                "call_s": round(time.perf_counter() - t_call, 1), "device": torch.cuda.get_device_name()
                if device.startswith("cuda") else "cpu"}  # fmt: skip
