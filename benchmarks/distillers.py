@@ -187,6 +187,12 @@ def main() -> None:
         "--rsl-normalize", action="store_true", help="rsl_rl's empirical normalizer on the student's input"
     )
     parser.add_argument("--tag", default="", help="suffix of the systems' names in OUT_DIR (a tuning variant)")
+    parser.add_argument(
+        "--concurrent",
+        type=int,
+        default=1,
+        help="runs sharing the card with this one (recorded: above 1 its wall-clock and rates are not its own)",
+    )
     args = parser.parse_args()
 
     import jax
@@ -210,6 +216,8 @@ def main() -> None:
         row["samples_per_s"] = row["env_steps"] / row["wall_s"] if row["wall_s"] > 0 else math.nan
         device = jax.devices()[0].device_kind  # the card: wall-clock and rates compare only within one
         results[name] = {**row, "num_envs": args.num_envs, "budget": args.budget, "seed": args.seed, "device": device}
+        if args.concurrent > 1:
+            results[name]["concurrent"] = args.concurrent
         if system == "ours_dagger" and (out / last_iterate_name(name)).is_dir():
             last = out / last_iterate_name(name)
             same = filecmp.cmp(last / "params.msgpack", out / name / "params.msgpack", shallow=False)

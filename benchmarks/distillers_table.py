@@ -62,8 +62,13 @@ def score(names: list[str], runs: dict[str, dict], totals: dict[str, dict]) -> d
 
 
 def speed(runs: list[dict], card: str) -> dict:
-    """Median wall-clock and rates of the runs on `card` (else of all runs, with their card named)."""
-    on_card = [r for r in runs if r.get("device") == card] or runs
+    """Median wall-clock and rates of the runs on `card` (else of all runs, with their card named), leaving out runs
+    that shared the card with others (distillers.py --concurrent): their times are not the system's own."""
+    alone = [r for r in runs if r.get("concurrent", 1) == 1]
+    if not alone:
+        return {"env_steps": statistics.median(r["env_steps"] for r in runs), "wall_s": None, "rollout": None,
+                "runs": 0, "card": ""}  # fmt: skip
+    on_card = [r for r in alone if r.get("device") == card] or alone
     cards = sorted({r.get("device", "?") for r in on_card})
 
     def median(key: str) -> float | None:
@@ -107,7 +112,7 @@ def table(runs: dict[str, dict], full: dict[str, dict], default: dict[str, dict]
         sp = speed([runs[n] for n in names], card)
         f, d = score(names, runs, full), score(names, runs, default)
         seeds = ",".join(str(runs[n]["seed"]) for n in names if scored_as(n, runs, full)) or "-"
-        wall = f"{sp['wall_s']:.1f} s" + (f" ({sp['card']})" if sp["card"] else "")
+        wall = f"{sp['wall_s']:.1f} s" + (f" ({sp['card']})" if sp["card"] else "") if sp["wall_s"] else "-"
         rollout = f"{sp['rollout']:,.0f}" if sp["rollout"] else "-"
         default_cell = f"| {fmt_score(d, teacher_default)} " if with_default else ""
         lines.append(

@@ -11,7 +11,7 @@
 #                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
 #                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm;
-#                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order)
+#                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order; PARALLEL=k: k at a time)
 #   rsl_ppo MINUTES  rsl_rl's PPO teacher peer (benchmarks/rsl_ppo.py) for MINUTES, resuming the run carried in
 #                    .carry/rsl_ppo if there is one (PPO_FLAGS: extra flags), bringing back $OUT/rsl_ppo.tar: its
 #                    checkpoint, terrain, metrics.csv and policy.onnx (carry that folder, unpacked, into the next call)
@@ -46,7 +46,7 @@ rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earl
 case "$mode" in student|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
 if [ "$mode" = distillers ]; then
   d=/tmp/distillers
-  rm -rf $d  # (as $run above)
+  rm -rf $d && mkdir -p $d  # (as $run above)
   deadline=$(( $(date +%s) + minutes ))
   # JOBS: ';'-separated "SYSTEM FLAGS..." (e.g. "rsl_mlp --rsl-normalize --tag _norm; ours_dagger --seed 1 --tag _s1"),
   # by default each of SYSTEMS with DISTILL_FLAGS
@@ -55,15 +55,28 @@ if [ "$mode" = distillers ]; then
     for system in ${SYSTEMS:-rsl_mlp rsl_rnn ours_dagger}; do JOBS="$JOBS$system ${DISTILL_FLAGS:-};"; done
   fi
   IFS=';' read -ra jobs <<< "$JOBS"
+  # PARALLEL=k runs k jobs at a time on the one card (each in its own directory, merged below): for seeds whose
+  # scores are what is wanted; their rows record "concurrent": k and their wall-clock is not the system's own.
+  k=${PARALLEL:-1}
+  i=0
   for job in "${jobs[@]}"; do  # one process each: a failing peer stops only its row
     read -ra words <<< "$job"
     [ "${#words[@]}" -gt 0 ] || continue
     left=$(( deadline - $(date +%s) ))
     [ "$left" -gt 30 ] || break
-    timeout "$left" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d \
-      --systems "${words[@]}" 2>&1 | tr '\r' '\n' \
-      | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' | tee -a "$log"
+    i=$((i + 1))
+    (timeout "$left" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d/j$i \
+      --concurrent "$k" --systems "${words[@]}" 2>&1 | tr '\r' '\n' \
+      | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' > $d/log_j$i.txt) &
+    while [ "$(jobs -rp | wc -l)" -ge "$k" ]; do wait -n; done
   done
+  wait
+  cat $d/log_j*.txt 2>/dev/null | tee -a "$log"
+  # one distillers.json and the students beside it, as from one sequential run
+  python3 -c "import json, pathlib, sys; d = pathlib.Path(sys.argv[1]); rows = {}
+for f in sorted(d.glob('j*/distillers.json'), key=lambda f: int(f.parent.name[1:])): rows.update(json.loads(f.read_text()))
+(d / 'distillers.json').write_text(json.dumps(rows, indent=1))" $d
+  for j in $d/j*/; do mv $(ls -d "$j"rsl_* "$j"brax_bc* "$j"ours_* 2>/dev/null) $d/ 2>/dev/null; done
   (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_* brax_bc* ours_* 2>/dev/null))
   tar tvf "$OUT/distillers.tar" | tee -a "$log"
   exit 0

@@ -60,6 +60,9 @@ def test_table_pools_seeds_and_scores_identical_students_once() -> None:
     last = distillers_table.score(["ours_last_iterate_s1", "ours_last_iterate_s2"], runs, full)
     assert abs(last["mean"] - 0.65) < 1e-12  # seed 2's final iterate is seed 2's best: scored as that run
     assert distillers_table.speed([runs["ours_dagger"], runs["ours_dagger_s1"]], "B")["wall_s"] == 140.0
+    shared = {"seed": 3, "env_steps": 6e6, "wall_s": 400.0, "device": "B", "concurrent": 4}
+    assert distillers_table.speed([runs["ours_dagger_s1"], shared], "B")["wall_s"] == 140.0  # not its own time
+    assert distillers_table.speed([shared], "B")["wall_s"] is None
     rows = distillers_table.table(runs, full, {}, "B")
     assert rows[2].startswith("| ours_dagger | 0,1 |") and "94.4%" in rows[2]  # best mean first, share of teacher
     assert all(row.count("|") == 7 for row in rows)  # no default-suite files: no default column
