@@ -3,6 +3,7 @@
     python train.py                 the demo (CPU, minutes): distil a student from the shipped teacher, evaluate all
     python train.py teacher ...     PPO teacher on privileged observations (--smoke: 1-2 CPU minutes)
     python train.py student --teacher PATH ...   DAgger student (--dagger.mode bc: behaviour cloning)
+    python train.py finetune --student PATH ...  PPO on the student's own observations, kept near the teacher
     python train.py eval --policy PATH [PATH ...]   CPU evaluation suite over terrain types (C MuJoCo)
     python train.py bench ...       env-steps/s of the MJX env (benchmarks/env_throughput.py)
     python train.py export --policy PATH --out FILE.onnx|FILE.npz   a policy for a robot computer, with its contract
@@ -105,13 +106,14 @@ def subcommands() -> dict[str, type]:
     """The subcommands and their config classes (tyro builds the CLI from them)."""
     from evaluation.run import EvalRun
     from evaluation.viewer import ViewRun
-    from student.config import StudentRun
+    from student.config import FinetuneRun, StudentRun
     from teacher.config import TeacherRun
 
     return {
         "demo": Demo,
         "teacher": TeacherRun,
         "student": StudentRun,
+        "finetune": FinetuneRun,
         "eval": EvalRun,
         "bench": Bench,
         "export": Export,
@@ -158,7 +160,7 @@ def dispatch(cfg: object) -> None:
     """Run the subcommand a parsed config belongs to."""
     from evaluation.run import EvalRun
     from evaluation.viewer import ViewRun
-    from student.config import StudentRun
+    from student.config import FinetuneRun, StudentRun
     from teacher.config import TeacherRun
 
     if isinstance(cfg, Demo):
@@ -169,6 +171,10 @@ def dispatch(cfg: object) -> None:
         run(cfg)
     elif isinstance(cfg, StudentRun):
         from student.train import run
+
+        run(cfg)
+    elif isinstance(cfg, FinetuneRun):
+        from student.finetune_train import run
 
         run(cfg)
     elif isinstance(cfg, EvalRun):

@@ -15,6 +15,8 @@
 #   rsl_ppo MINUTES  rsl_rl's PPO teacher peer (benchmarks/rsl_ppo.py) for MINUTES, resuming the run carried in
 #                    .carry/rsl_ppo if there is one (PPO_FLAGS: extra flags), bringing back $OUT/rsl_ppo.tar: its
 #                    checkpoint, terrain, metrics.csv and policy.onnx (carry that folder, unpacked, into the next call)
+#   finetune SECS    PPO fine-tuning of a distilled student (train.py finetune; STUDENT, TEACHER, FINETUNE_FLAGS), at
+#                    most SECS seconds, bringing back $OUT/${NAME:-finetune}.tar: best/, final/, rows.json, metrics.csv
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
@@ -43,7 +45,7 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
 rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
-case "$mode" in student|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
+case "$mode" in student|finetune|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
 if [ "$mode" = distillers ]; then
   d=/tmp/distillers
   rm -rf $d && mkdir -p $d  # (as $run above)
@@ -90,6 +92,20 @@ if [ "$mode" = rsl_ppo ]; then
     | tee -a "$log"
   (cd $r && tar cf "$OUT/rsl_ppo.tar" $(ls -d model.pt terrain.npz metrics.csv policy.onnx* 2>/dev/null))
   tar tvf "$OUT/rsl_ppo.tar" | tee -a "$log"
+  exit 0
+fi
+if [ "$mode" = finetune ]; then
+  # PPO fine-tuning of STUDENT (default checkpoints/student) from TEACHER (default checkpoints/teacher) for at most
+  # MINUTES seconds; FINETUNE_FLAGS are extra `train.py finetune` flags. Brings back $OUT/${NAME:-finetune}.tar.
+  frun=/tmp/${NAME:-finetune}
+  rm -rf "$frun"  # (as $run above)
+  t_start=$(date +%s.%N)
+  timeout "$minutes" python3 train.py finetune --student "${STUDENT:-checkpoints/student}" \
+    --teacher "${TEACHER:-checkpoints/teacher}" --run-dir "$frun" ${FINETUNE_FLAGS:-} 2>&1 | tr '\r' '\n' \
+    | grep -v "Failed to import" | awk '!/update\/s|s\/update/ || NR % 10 == 0' | tee -a "$log"
+  echo "process wall-clock: $(python3 -c "print(round($(date +%s.%N) - $t_start, 1))") s" | tee -a "$log"
+  (cd "$frun" && tar cf "$OUT/${NAME:-finetune}.tar" $(ls -d best final summary.json rows.json metrics.csv teacher_task.json LATEST $(cat LATEST 2>/dev/null) 2>/dev/null))
+  tar tvf "$OUT/${NAME:-finetune}.tar" | tee -a "$log"
   exit 0
 fi
 if [ "$mode" = student ]; then

@@ -252,3 +252,104 @@ def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:
     terrain = dataclasses.replace(env.terrain, max_init_level=env.terrain.num_levels - 1)
     curriculum = dataclasses.replace(env.curriculum, enabled=False)
     return dataclasses.replace(env, terrain=terrain, curriculum=curriculum)
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    """PPO on the student's own observations after distillation (DAgger -> RL), regularised toward the teacher.
+
+    The actor is the distilled student (its encoder over the proprio history and its head) with a learned
+    Gaussian std; the critic starts as the teacher's value function on the privileged observation (the
+    asymmetric actor-critic of rsl_rl's and mjlab's fine-tuning), and the teacher relabels every visited state
+    so the loss keeps bc_coef ||mu_student - a_teacher||^2 beside PPO's. Discount, GAE lambda and reward scale
+    are the teacher run's: the value function it starts from was fit under them."""
+
+    updates: int = 60
+    """PPO updates (each unroll_length steps of every env)."""
+    unroll_length: int = 24
+    """Steps per env per update (rsl_rl's legged default)."""
+    num_epochs: int = 5
+    """Passes over each update's batch."""
+    num_minibatches: int = 4
+    """Minibatches per epoch."""
+    learning_rate: float = 1e-4
+    """Initial Adam learning rate, then adapted by the KL as the teacher's PPO does (rsl_rl's rule)."""
+    desired_kl: float = 0.01
+    """KL target of the learning-rate rule."""
+    init_std: float = 0.1
+    """Initial std of the actor's Gaussian (the distilled student is deterministic; a small std explores near it)."""
+    min_std: float = 0.02
+    """Floor of the std."""
+    clip_epsilon: float = 0.2
+    """PPO ratio clip."""
+    value_coef: float = 1.0
+    """Weight of the value loss."""
+    entropy_coef: float = 0.0
+    """Weight of the entropy bonus (0: the std moves only with the policy gradient)."""
+    bc_coef: float = 1.0
+    """Weight of ||mu_student - a_teacher||^2 on the visited states (0: plain PPO from the student)."""
+    critic_warmup: int = 5
+    """First updates in which only the critic learns: it starts as the teacher's, whose policy it evaluated."""
+    max_grad_norm: float = 1.0
+    """Global gradient-norm clip."""
+    eval_every: int = 10
+    """Updates between scored iterates (held-out task rollout, as DAgger's iterates); update 0, the distilled
+    student itself, is scored too, so best/ is never worse than what the run started from by that score."""
+    eval_envs: int = 512
+    """Envs of the held-out task rollout that scores iterates (DAgger's dagger.eval_envs)."""
+    eval_steps: int = 500
+    """Steps of that rollout (10 s)."""
+
+
+@dataclass(frozen=True)
+class FinetuneRun:
+    """One PPO fine-tuning run of a distilled student."""
+
+    student: str = "checkpoints/student"
+    """Student checkpoint to start from (its teacher, env and network are used)."""
+    teacher: str = ""
+    """Teacher checkpoint that relabels and gives the critic its start ('': the student's own, as it recorded)."""
+    num_envs: int = 4096
+    """Parallel envs."""
+    finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
+    seed: int = 0
+    """Seed of every random draw."""
+    run_dir: str = "runs/finetune"
+    """Where update_<n>/ iterates (student checkpoints), best/, final/, metrics.csv and the resume state go."""
+    resume: bool = False
+    """Continue from run_dir's latest iterate (same config required)."""
+    max_minutes: float = 0.0
+    """Stop after this many minutes at the next scored iterate (0: no limit); continue with --resume."""
+    smoke: bool = False
+    """A tiny preset that runs end to end on a CPU in about a minute (overrides sizes)."""
+
+
+def finetune_smoke(run: FinetuneRun) -> FinetuneRun:
+    """CPU scale: 4 envs, 4 updates of 16 steps, scored every 2 updates on a 4-env, 20-step rollout."""
+    f = dataclasses.replace(
+        run.finetune, updates=4, unroll_length=16, num_minibatches=2, critic_warmup=1, eval_every=2, eval_envs=4,
+        eval_steps=20,
+    )  # fmt: skip
+    return dataclasses.replace(run, num_envs=4, finetune=f, smoke=False)
+
+
+def validate_finetune(run: FinetuneRun) -> FinetuneRun:
+    """Raise ConfigError naming the first invalid field."""
+    f = run.finetune
+    for name in ("updates", "unroll_length", "num_epochs", "num_minibatches", "eval_every", "eval_envs", "eval_steps"):
+        value = getattr(f, name)
+        check(value >= 1, f"finetune.{name}", f"must be a positive integer, got {value}")
+    check(run.num_envs >= 1, "num_envs", f"must be a positive integer, got {run.num_envs}")
+    check(
+        (run.num_envs * f.unroll_length) % f.num_minibatches == 0,
+        "finetune.num_minibatches",
+        f"must divide num_envs x unroll_length = {run.num_envs * f.unroll_length}, got {f.num_minibatches}",
+    )
+    for name in ("learning_rate", "desired_kl", "init_std", "min_std", "clip_epsilon"):
+        value = getattr(f, name)
+        check(value > 0, f"finetune.{name}", f"must be > 0, got {value}")
+    check(f.min_std <= f.init_std, "finetune.min_std", f"must be <= init_std ({f.init_std}), got {f.min_std}")
+    for name in ("value_coef", "entropy_coef", "bc_coef", "critic_warmup", "max_grad_norm", "max_minutes"):
+        value = getattr(run if name == "max_minutes" else f, name)
+        check(value >= 0, f"finetune.{name}" if name != "max_minutes" else name, f"must be >= 0, got {value}")
+    return run
