@@ -276,8 +276,10 @@ class FinetuneConfig:
     """Initial Adam learning rate, then adapted by the KL as the teacher's PPO does (rsl_rl's rule)."""
     desired_kl: float = 0.01
     """KL target of the learning-rate rule."""
-    init_std: float = 0.1
-    """Initial std of the actor's Gaussian (the distilled student is deterministic; a small std explores near it)."""
+    init_std: float = 0.25
+    """Initial std of the actor's Gaussian (the distilled student is deterministic). PPO's KL, and so the adaptive
+    learning rate, scale with 1/std^2: at 0.1 the rate sat at its 1e-5 floor in a 256-env CPU run (KL 0.02-0.027
+    per update). The shipped teacher ended its training at 0.34-0.58."""
     min_std: float = 0.02
     """Floor of the std."""
     clip_epsilon: float = 0.2

@@ -72,6 +72,8 @@ class Minibatch:
 class FinetuneFns:
     init: Callable  # (student params, key) -> (TrainState, RolloutState)
     update: Callable  # (TrainState, RolloutState, key) -> (TrainState, RolloutState, metrics)
+    collect: Callable  # (params, RolloutState, key) -> (RolloutState, per-step outputs [T, B, ...], Segments)
+    actor_mean: Callable  # (student params, Segments, env [N], step [N]) -> the actor's mean on the rebuilt windows
 
 
 def make_finetune(
@@ -224,8 +226,7 @@ def make_finetune(
         return TrainState(new, opt_state, lr, ts.updates + 1), rs, metrics
 
     def _loss(actor: networks.StudentParams, log_std, critic, segments, mb: Minibatch, actor_on: jax.Array):
-        windows = buffer_lib.windows(segments, mb.env, mb.step, history_len)
-        mean, _ = apply(actor, windows)
+        mean = actor_mean(actor, segments, mb.env, mb.step)
         log_std = clamp(log_std, mean)
         new_value = value(critic, mb.critic_obs)
         log_prob = teacher_networks.gaussian_log_prob(mean, log_std, mb.action)
@@ -243,4 +244,7 @@ def make_finetune(
         kl = jnp.mean(teacher_networks.gaussian_kl(mb.old_mean, mb.old_log_std, mean, log_std))
         return loss, {**metrics, "loss/bc": bc, "loss/kl": kl}
 
-    return FinetuneFns(init=init, update=update)
+    def actor_mean(actor: networks.StudentParams, segments: buffer_lib.Segments, env_idx: jax.Array, t: jax.Array):
+        return apply(actor, buffer_lib.windows(segments, env_idx, t, history_len))[0]
+
+    return FinetuneFns(init=init, update=update, collect=collect, actor_mean=actor_mean)
