@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 import shutil
@@ -102,3 +103,31 @@ def test_a_new_run_refuses_a_used_directory(finetuned: dict) -> None:
 def test_bad_values_name_their_field(change: dict, field: str) -> None:
     with pytest.raises(ConfigError, match=field.replace(".", r"\.")):
         validate_finetune(FinetuneRun(num_envs=16, finetune=FinetuneConfig(**change)))
+
+
+def test_the_update_rebuilds_the_windows_the_rollout_acted_on(distilled: dict) -> None:
+    # The update never stores a window per step: it rebuilds each from the rollout's frames. Its policy ratio is
+    # 1 at the first step only if those windows are the histories the actor saw, resets inside the rollout included.
+    import envs
+    from student.config import finetune_smoke, rollout_env_config
+    from student.finetune import make_finetune
+    from teacher import load_teacher
+
+    student = student_ckpt.load_student(distilled["dir"] / "best")
+    teacher = load_teacher(student.run.teacher)
+    env = envs.Go1Env(rollout_env_config(teacher.run.env, student.run.dagger))
+    net, _ = student_ckpt.template(student.run, student.teacher_run)
+    cfg = finetune_smoke(FinetuneRun())
+    cfg = dataclasses.replace(cfg, finetune=dataclasses.replace(cfg.finetune, unroll_length=64))  # > an episode
+    fns = make_finetune(env, teacher, net, student.run.network.history_len, cfg)
+    ts, rs = jax.jit(fns.init)(student.params, jax.random.PRNGKey(0))
+    collect = jax.jit(fns.collect)
+    dones = 0.0
+    for i in range(3):  # the later rollouts start from histories carried across the update boundary
+        rs, out, segments = collect(ts.params, rs, jax.random.PRNGKey(i + 1))
+        steps, n = out["mean"].shape[:2]
+        t, e = np.meshgrid(np.arange(steps), np.arange(n), indexing="ij")
+        mean = fns.actor_mean(ts.params.actor, segments, e.ravel(), t.ravel()).reshape(out["mean"].shape)
+        np.testing.assert_allclose(mean, out["mean"], atol=1e-4)
+        dones += float(out["done"].sum())
+    assert dones > 0  # (the smoke env's 2 s episodes time out inside these rollouts: resets were covered)
