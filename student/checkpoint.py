@@ -48,8 +48,14 @@ def upgrade_run(run: dict[str, Any], version: int) -> dict[str, Any]:
 
 
 def save(
-    path: pathlib.Path, run: StudentRun, teacher_run: TeacherRun, params: networks.StudentParams, metrics: dict
+    path: pathlib.Path,
+    run: StudentRun,
+    teacher_run: TeacherRun,
+    params: networks.StudentParams,
+    metrics: dict,
+    extra: dict[str, bytes] | None = None,
 ) -> pathlib.Path:
+    """Write the checkpoint directory atomically, with `extra` files (e.g. a fine-tuning run's resume state) in it."""
     config = {
         **io.header("bc" if run.dagger.mode == "bc" else "student"),
         "run": configio.to_dict(run),
@@ -60,6 +66,7 @@ def save(
         "obs_layout.json": observations.layout_json(teacher_run.env),
         "params.msgpack": io.to_msgpack(params),
         "metrics.json": io.json_bytes(metrics),
+        **(extra or {}),
     }
     return io.write_dir(path, files)
 

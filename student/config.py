@@ -351,7 +351,8 @@ def validate_finetune(run: FinetuneRun) -> FinetuneRun:
         value = getattr(f, name)
         check(value > 0, f"finetune.{name}", f"must be > 0, got {value}")
     check(f.min_std <= f.init_std, "finetune.min_std", f"must be <= init_std ({f.init_std}), got {f.min_std}")
-    for name in ("value_coef", "entropy_coef", "bc_coef", "critic_warmup", "max_grad_norm", "max_minutes"):
+    check(f.max_grad_norm > 0, "finetune.max_grad_norm", f"must be > 0 (e.g. 1.0), got {f.max_grad_norm}")
+    for name in ("value_coef", "entropy_coef", "bc_coef", "critic_warmup", "max_minutes"):
         value = getattr(run if name == "max_minutes" else f, name)
         check(value >= 0, f"finetune.{name}" if name != "max_minutes" else name, f"must be >= 0, got {value}")
     return run

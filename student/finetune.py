@@ -18,6 +18,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import flax.struct
 import jax
@@ -46,7 +47,7 @@ class ActorCriticParams:
 @flax.struct.dataclass
 class TrainState:
     params: ActorCriticParams
-    opt_state: optax.OptState
+    opt_state: tuple[optax.OptState, optax.OptState]  # (actor and its std, critic): Adam states of their own
     learning_rate: jax.Array
     updates: jax.Array  # int32
 
@@ -112,7 +113,8 @@ def make_finetune(
             history=jnp.repeat(state.obs["proprio"][:, None], history_len, axis=1),
             episode_step=jnp.zeros(run.num_envs, jnp.int32),
         )
-        ts = TrainState(params, optimizer.init(weights), jnp.float32(f.learning_rate), jnp.int32(0))
+        opt_state = (optimizer.init(weights[:2]), optimizer.init(weights[2]))
+        ts = TrainState(params, opt_state, jnp.float32(f.learning_rate), jnp.int32(0))
         return ts, rs
 
     def collect(params: ActorCriticParams, rs: RolloutState, key: jax.Array):
@@ -196,13 +198,22 @@ def make_finetune(
             actor_weights, log_std, critic = weights
             return _loss(stats.replace(network=actor_weights), log_std, critic, segments, mb, actor_on)
 
+        def adam(grads: Any, state: optax.OptState, weights: Any, lr: jax.Array) -> tuple[Any, optax.OptState]:
+            state.hyperparams["learning_rate"] = lr
+            updates, state = optimizer.update(grads, state, weights)
+            return optax.apply_updates(weights, updates), state
+
         def sgd_step(carry: tuple, mb: Minibatch):
-            weights, opt_state, lr = carry
+            weights, (actor_state, critic_state), lr = carry
             (_, metrics), grads = jax.value_and_grad(loss_of, has_aux=True)(weights, mb)
             lr = jnp.where(actor_on > 0, adapt_learning_rate(lr, metrics["loss/kl"], f.desired_kl), lr)
-            opt_state.hyperparams["learning_rate"] = lr
-            updates, opt_state = optimizer.update(grads, opt_state, weights)
-            return (optax.apply_updates(weights, updates), opt_state, lr), metrics
+            critic, critic_state = adam(grads[2], critic_state, weights[2], lr)
+            # The actor's Adam state stands still through the critic's warm-up (its step count too: a count run
+            # up on zero gradients would make the first real steps up to 2x too large, by bias correction).
+            moved = adam(grads[:2], actor_state, weights[:2], lr)
+            actor, actor_state = jax.tree.map(lambda new, old: jnp.where(actor_on > 0, new, old), moved,
+                                              (weights[:2], actor_state))  # fmt: skip
+            return ((*actor, critic), (actor_state, critic_state), lr), metrics
 
         def epoch(carry: tuple, k: jax.Array):
             perm = jax.random.permutation(k, batch_size)
@@ -235,7 +246,7 @@ def make_finetune(
             mb.critic_obs, mb.action, mb.log_prob, mb.old_mean, mb.old_log_std, mb.value, mb.advantage, mb.target
         )
         ppo, metrics = losses.ppo_loss(
-            log_prob, new_value, entropy, old, f.clip_epsilon, True, f.value_coef, f.entropy_coef
+            log_prob, new_value, entropy, old, f.clip_epsilon, p.value_clip, f.value_coef, f.entropy_coef
         )
         bc = jnp.mean(jnp.sum(jnp.square(mean - mb.teacher_action), axis=-1))
         value_part = f.value_coef * metrics["loss/value"]

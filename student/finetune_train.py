@@ -93,8 +93,8 @@ def run(cfg: FinetuneRun) -> pathlib.Path:
         if not float(out["finite"]):
             bar.close()
             raise SystemExit(f"NaN or inf at update {n}; the last good iterate is in {run_dir} (rerun with --resume)")
-        out_of_time = cfg.max_minutes > 0 and (time.perf_counter() - t_start) / 60 >= cfg.max_minutes
-        if n % f.eval_every == 0 or n == f.updates or out_of_time:
+        if n % f.eval_every == 0 or n == f.updates:  # (a time limit stops here too: the same iterates either way)
+            out_of_time = cfg.max_minutes > 0 and (time.perf_counter() - t_start) / 60 >= cfg.max_minutes
             metrics, wall = floats(out), wall_offset + time.perf_counter() - t_start
             rows.append(save_iterate(cfg, run_dir, student, ts, rs, key, env, (task, k_eval), rows, metrics, wall))
             bar.set_postfix(
@@ -146,12 +146,11 @@ def save_iterate(
            **scores, **metrics}  # fmt: skip
     path = iterate_dir(run_dir, n)
     iterate_metrics = {**row, "finetune": configio.to_dict(cfg), "from": str(cfg.student)}
-    if not path.exists():
-        checkpoint.save(path, student.run, student.teacher_run, ts.params.actor, iterate_metrics)
+    if not (path / "resume.msgpack").is_file():  # (written whole or not at all: see checkpoint.save)
         resume = {"train_state": ts, "env": env.essential_state(rs.env), "history": rs.history,
                   "episode_step": rs.episode_step, "key": key}  # fmt: skip
-        io.atomic_write(path / "resume.msgpack", io.to_msgpack(resume))
-        io.atomic_write(path / "finetune.json", io.json_bytes(configio.to_dict(cfg)))
+        extra = {"resume.msgpack": io.to_msgpack(resume), "finetune.json": io.json_bytes(configio.to_dict(cfg))}
+        checkpoint.save(path, student.run, student.teacher_run, ts.params.actor, iterate_metrics, extra)
     write_csv(run_dir / "metrics.csv", [*rows, row])
     io.atomic_write(run_dir / "rows.json", io.json_bytes([*rows, row]))
     io.point_latest(run_dir, path.name)
@@ -168,13 +167,22 @@ def load_resume(cfg: FinetuneRun, run_dir: pathlib.Path, ts: TrainState, rs: Any
     path = io.latest(run_dir)
     if path is None:
         raise SystemExit(f"--resume: no iterate in {run_dir} (its LATEST file names the newest)")
-    saved = configio.from_dict(FinetuneRun, json.loads((path / "finetune.json").read_text()))
+    try:
+        saved = configio.from_dict(FinetuneRun, json.loads((path / "finetune.json").read_text()))
+    except (OSError, ValueError) as e:
+        raise SystemExit(
+            f"--resume: {path}/finetune.json is missing or unreadable ({e}); resume from another iterate (write its "
+            f"name into {run_dir}/LATEST) or start a new --run-dir"
+        ) from None
     differ = configio.differences(saved, cfg, ignore=RESUMABLE_CHANGES)
     if differ:
         raise SystemExit(f"--resume: {', '.join(differ)} differ from {path}'s config; resume with the same values")
     template = {"train_state": ts, "env": env.essential_state(rs.env), "history": rs.history,
                 "episode_step": rs.episode_step, "key": key}  # fmt: skip
-    state = io.read_msgpack(path / "resume.msgpack", template, f"the resume state of {path}")
+    try:
+        state = io.read_msgpack(path / "resume.msgpack", template, "resume from an earlier iterate via LATEST")
+    except CheckpointError as e:
+        raise SystemExit(f"--resume: {e}") from None
     rs = rs.replace(env=jax.jit(env.restore_state)(state["env"]), history=state["history"],
                     episode_step=state["episode_step"])  # fmt: skip
     n = int(state["train_state"].updates)

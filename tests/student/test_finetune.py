@@ -49,7 +49,8 @@ def test_every_scored_update_is_a_student_checkpoint(finetuned: dict, distilled:
     assert all(np.array_equal(a, b) for a, b in zip(start, leaves(run_dir / "update_0000")))
     assert not all(np.array_equal(a, b) for a, b in zip(start, leaves(run_dir / "final")))
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["best_update"] in (0, 2, 4)
+    picked = run_dir / f"update_{summary['best_update']:04d}" / "params.msgpack"  # best/ is the picked iterate
+    assert (run_dir / "best" / "params.msgpack").read_bytes() == picked.read_bytes()
     assert summary["env_steps"] == 4 * 16 * 4  # the smoke preset: 4 updates x 16 steps x 4 envs
     metrics = json.loads((run_dir / "final" / "metrics.json").read_text())
     assert metrics["from"] == finetuned["cfg"].student
@@ -70,6 +71,8 @@ def test_a_resumed_run_ends_where_the_uninterrupted_one_did(finetuned: dict, tmp
     assert all(np.array_equal(a, b) for a, b in zip(again, before))
     rows = json.loads((run_dir / "rows.json").read_text())
     assert [r["update"] for r in rows] == [0, 2, 4]
+    strip = lambda r: {k: v for k, v in r.items() if k != "wall_clock_s"}  # noqa: E731
+    assert [strip(r) for r in rows] == [strip(r) for r in finetuned["rows"]]  # the same scores and losses
 
 
 def test_resume_refuses_a_changed_config(finetuned: dict, tmp_path: pathlib.Path) -> None:
@@ -105,7 +108,7 @@ def test_bad_values_name_their_field(change: dict, field: str) -> None:
         validate_finetune(FinetuneRun(num_envs=16, finetune=FinetuneConfig(**change)))
 
 
-def test_the_update_rebuilds_the_windows_the_rollout_acted_on(distilled: dict) -> None:
+def test_the_update_rebuilds_the_windows_and_warms_up_the_critic_alone(distilled: dict) -> None:
     # The update never stores a window per step: it rebuilds each from the rollout's frames. Its policy ratio is
     # 1 at the first step only if those windows are the histories the actor saw, resets inside the rollout included.
     import envs
@@ -131,3 +134,14 @@ def test_the_update_rebuilds_the_windows_the_rollout_acted_on(distilled: dict) -
         np.testing.assert_allclose(mean, out["mean"], atol=1e-4)
         dones += float(out["done"].sum())
     assert dones > 0  # (the smoke env's 2 s episodes time out inside these rollouts: resets were covered)
+
+    # one update of the critic's warm-up (the smoke preset: 1): the critic moves, the actor, its std and its Adam
+    # state (step count included) stand still
+    before = jax.device_get(ts)
+    after, _, metrics = jax.jit(fns.update)(ts, rs, jax.random.PRNGKey(9))
+    after = jax.device_get(after)
+    assert float(metrics["optim/actor_on"]) == 0.0
+    same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))  # noqa: E731
+    assert same(before.params.actor, after.params.actor) and same(before.params.log_std, after.params.log_std)
+    assert same(before.opt_state[0], after.opt_state[0])
+    assert not same(before.params.critic, after.params.critic)
