@@ -276,6 +276,10 @@ class FinetuneConfig:
     """Initial Adam learning rate, then adapted by the KL as the teacher's PPO does (rsl_rl's rule)."""
     desired_kl: float = 0.01
     """KL target of the learning-rate rule."""
+    min_learning_rate: float = 1e-7
+    """Floor of the adapted learning rate. The teacher's 1e-5 is too high here: Adam moves every weight by about the
+    learning rate, so a distilled student's action means still moved KL 0.02 per update at 1e-5 (256-env CPU run,
+    std 0.25), twice the target, with a quarter of the samples clipped."""
     init_std: float = 0.25
     """Initial std of the actor's Gaussian (the distilled student is deterministic). PPO's KL, and so the adaptive
     learning rate, scale with 1/std^2: at 0.1 the rate sat at its 1e-5 floor in a 256-env CPU run (KL 0.02-0.027
@@ -347,7 +351,7 @@ def validate_finetune(run: FinetuneRun) -> FinetuneRun:
         "finetune.num_minibatches",
         f"must divide num_envs x unroll_length = {run.num_envs * f.unroll_length}, got {f.num_minibatches}",
     )
-    for name in ("learning_rate", "desired_kl", "init_std", "min_std", "clip_epsilon"):
+    for name in ("learning_rate", "desired_kl", "min_learning_rate", "init_std", "min_std", "clip_epsilon"):
         value = getattr(f, name)
         check(value > 0, f"finetune.{name}", f"must be > 0, got {value}")
     check(f.min_std <= f.init_std, "finetune.min_std", f"must be <= init_std ({f.init_std}), got {f.min_std}")

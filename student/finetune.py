@@ -206,7 +206,8 @@ def make_finetune(
         def sgd_step(carry: tuple, mb: Minibatch):
             weights, (actor_state, critic_state), lr = carry
             (_, metrics), grads = jax.value_and_grad(loss_of, has_aux=True)(weights, mb)
-            lr = jnp.where(actor_on > 0, adapt_learning_rate(lr, metrics["loss/kl"], f.desired_kl), lr)
+            adapted = adapt_learning_rate(lr, metrics["loss/kl"], f.desired_kl, f.min_learning_rate)
+            lr = jnp.where(actor_on > 0, adapted, lr)
             critic, critic_state = adam(grads[2], critic_state, weights[2], lr)
             # The actor's Adam state stands still through the critic's warm-up (its step count too: a count run
             # up on zero gradients would make the first real steps up to 2x too large, by bias correction).

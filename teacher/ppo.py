@@ -60,10 +60,10 @@ def make_optimizer(run: TeacherRun) -> optax.GradientTransformation:
     )(learning_rate=p.learning_rate)
 
 
-def adapt_learning_rate(lr: jax.Array, kl: jax.Array, desired_kl: float) -> jax.Array:
-    """rsl_rl's rule: /1.5 when KL > 2 desired, x1.5 when KL < desired / 2, kept in [1e-5, 1e-2]."""
+def adapt_learning_rate(lr: jax.Array, kl: jax.Array, desired_kl: float, lowest: float = 1e-5) -> jax.Array:
+    """rsl_rl's rule: /1.5 when KL > 2 desired, x1.5 when KL < desired / 2, kept in [lowest, 1e-2]."""
     lr = jnp.where(kl > 2.0 * desired_kl, lr / 1.5, jnp.where(kl < 0.5 * desired_kl, lr * 1.5, lr))
-    return jnp.clip(lr, 1e-5, 1e-2)
+    return jnp.clip(lr, lowest, 1e-2)
 
 
 def update_obs_stats(stats: networks.ObsStats, batch: jax.Array, std_min_value: float) -> networks.ObsStats:
