@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import pathlib
 import shutil
@@ -120,25 +119,24 @@ def test_the_update_rebuilds_the_windows_and_warms_up_the_critic_alone(distilled
     teacher = load_teacher(student.run.teacher)
     env = envs.Go1Env(rollout_env_config(teacher.run.env, student.run.dagger))
     net, _ = student_ckpt.template(student.run, student.teacher_run)
-    cfg = finetune_smoke(FinetuneRun())
-    cfg = dataclasses.replace(cfg, finetune=dataclasses.replace(cfg.finetune, unroll_length=64))  # > an episode
+    cfg = finetune_smoke(FinetuneRun())  # the `finetuned` run's config: its update program comes from JAX's cache
     fns = make_finetune(env, teacher, net, student.run.network.history_len, cfg)
     ts, rs = jax.jit(fns.init)(student.params, jax.random.PRNGKey(0))
     collect = jax.jit(fns.collect)
     dones = 0.0
-    for i in range(3):  # the later rollouts start from histories carried across the update boundary
+    for i in range(7):  # 7 x 16 steps: past the smoke env's 100-step episodes, and across rollout boundaries
         rs, out, segments = collect(ts.params, rs, jax.random.PRNGKey(i + 1))
         steps, n = out["mean"].shape[:2]
         t, e = np.meshgrid(np.arange(steps), np.arange(n), indexing="ij")
         mean = fns.actor_mean(ts.params.actor, segments, e.ravel(), t.ravel()).reshape(out["mean"].shape)
         np.testing.assert_allclose(mean, out["mean"], atol=1e-4)
         dones += float(out["done"].sum())
-    assert dones > 0  # (the smoke env's 2 s episodes time out inside these rollouts: resets were covered)
+    assert dones > 0  # (the smoke env's 2 s episodes time out inside the rollouts: resets were covered)
 
     # one update of the critic's warm-up (the smoke preset: 1): the critic moves, the actor, its std and its Adam
     # state (step count included) stand still
     before = jax.device_get(ts)
-    after, _, metrics = jax.jit(fns.update)(ts, rs, jax.random.PRNGKey(9))
+    after, _, metrics = jax.jit(fns.update, donate_argnums=(0, 1))(ts, rs, jax.random.PRNGKey(9))  # (as the loop's)
     after = jax.device_get(after)
     assert float(metrics["optim/actor_on"]) == 0.0
     same = lambda a, b: all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b)))  # noqa: E731
