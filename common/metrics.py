@@ -15,6 +15,11 @@ import jax
 import jax.numpy as jnp
 
 
+def floats(tree: dict[str, Any]) -> dict[str, float]:
+    """A flat dict of scalars (device arrays included) as Python floats, for logs and JSON."""
+    return {k: float(v) for k, v in tree.items()}
+
+
 def write_csv(path: str | pathlib.Path, rows: Sequence[dict[str, Any]]) -> None:
     """Write `rows` as a CSV with the union of their keys as columns (first-seen order), atomically."""
     path = pathlib.Path(path)

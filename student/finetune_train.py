@@ -20,7 +20,7 @@ import envs
 from common import checkpoint as io
 from common import configio
 from common.errors import CheckpointError
-from common.metrics import write_csv
+from common.metrics import floats, write_csv
 from student import checkpoint, report
 from student.config import FinetuneRun, finetune_smoke, rollout_env_config, validate_finetune
 from student.dagger import FALLS, SCORE, check_teacher_matches_env, make_dagger
@@ -117,10 +117,6 @@ def run(cfg: FinetuneRun) -> pathlib.Path:
     io.atomic_write(run_dir / "summary.json", io.json_bytes(summary))
     print(json.dumps(summary, indent=1))
     return run_dir / "best"
-
-
-def floats(tree: dict[str, Any]) -> dict[str, float]:
-    return {k: float(v) for k, v in tree.items()}
 
 
 def save_iterate(

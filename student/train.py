@@ -23,7 +23,7 @@ import envs
 from common import checkpoint as io
 from common import sharding, trees
 from common.errors import CheckpointError
-from common.metrics import write_csv
+from common.metrics import floats, write_csv
 from student import buffer as buffer_lib
 from student import checkpoint, networks, report, resume
 from student.config import StudentRun, beta, rollout_env_config, smoke, validate
@@ -327,7 +327,3 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         if writer:
             write_csv(run_dir / "metrics.csv", rows)
     return report.finish(run_dir, cfg, teacher.run, rows, regret_sets, progs.loss_on, write=writer)
-
-
-def floats(tree: dict[str, Any]) -> dict[str, float]:
-    return {k: float(v) for k, v in tree.items()}
