@@ -47,6 +47,21 @@ def empty(capacity: int, history: int, steps: int, proprio: int, action: int, la
     return Buffer(data=data, size=jnp.int32(0), seen=jnp.int32(0))
 
 
+def from_rollout(
+    prefix: jax.Array, frames: jax.Array, episode_step: jax.Array, action: jax.Array, latent: jax.Array
+) -> Segments:
+    """One rollout's segments from the history its envs started with (prefix [B, H, P]) and its time-major outputs
+    [T, B, ...]: the frame each step observed (the last starts the next rollout, so it is left out), the steps
+    since each episode began, and the labels."""
+    swap = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [T, B, ...] -> [B, T, ...]
+    return Segments(
+        frames=jnp.concatenate([prefix, swap(frames[:-1])], axis=1),
+        episode_step=swap(episode_step),
+        action=swap(action),
+        latent=swap(latent),
+    )
+
+
 def capacity(buf: Buffer) -> int:
     return buf.data.frames.shape[0]
 

@@ -170,13 +170,7 @@ def make_dagger(
 
         prefix = rs.history
         rs, out = jax.lax.scan(body, rs, jax.random.split(key, d.rollout_length))
-        swap = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [T, B, ...] -> [B, T, ...]
-        segments = buffer_lib.Segments(
-            frames=jnp.concatenate([prefix, swap(out["frame"][:-1])], axis=1),
-            episode_step=swap(out["episode_step"]),
-            action=swap(out["action"]),
-            latent=swap(out["latent"]),
-        )
+        segments = buffer_lib.from_rollout(prefix, out["frame"], out["episode_step"], out["action"], out["latent"])
         metrics = {
             **summarize_rollout(out["metrics"], out["done"], out["reward"]),
             "rollout/teacher_action_fraction": jnp.mean(out["teacher_acted"]),

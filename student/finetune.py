@@ -149,13 +149,8 @@ def make_finetune(
 
         prefix = rs.history
         rs, out = jax.lax.scan(body, rs, jax.random.split(key, f.unroll_length))
-        swap = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [T, B, ...] -> [B, T, ...]
-        segments = buffer_lib.Segments(
-            frames=jnp.concatenate([prefix, swap(out["frame"][:-1])], axis=1),
-            episode_step=swap(out["episode_step"]),
-            action=swap(out["teacher_action"]),
-            latent=jnp.zeros((run.num_envs, f.unroll_length, 0)),
-        )
+        no_latent = jnp.zeros((f.unroll_length, run.num_envs, 0))  # (the update needs the windows only)
+        segments = buffer_lib.from_rollout(prefix, out["frame"], out["episode_step"], out["teacher_action"], no_latent)
         return rs, out, segments
 
     def update(ts: TrainState, rs: RolloutState, key: jax.Array):
