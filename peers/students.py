@@ -82,7 +82,7 @@ class RslStudentPolicy:
     def __init__(self, path: str | pathlib.Path) -> None:
         import torch
 
-        # One intra-op thread, as the ONNX policy's session (evaluation/exported.py): a call is 16 rows, and torch's
+        # One intra-op thread, as the ONNX policy has (evaluation/exported.py): a call is 16 rows, and torch's
         # default of one thread per core made two evaluation workers oversubscribe two cores (the default suite
         # of two rsl_rl students on two workers: 40.7 s with the default, 15.7 s with one thread). It also keeps
         # the arithmetic the same whatever the core count.
