@@ -84,7 +84,7 @@ class RslStudentPolicy:
 
         # One intra-op thread, as the ONNX policy has (evaluation/exported.py): a call is 16 rows, and torch's
         # default of one thread per core made two evaluation workers oversubscribe two cores (the default suite
-        # of two rsl_rl students on two workers: 40.7 s with the default, 15.7 s with one thread). It also keeps
+        # of two rsl_rl students on two workers: 40.7 s with the default, 16.8 s with one thread). It also keeps
         # the arithmetic the same whatever the core count.
         torch.set_num_threads(1)
         _, network, run, _ = read_config(path)
