@@ -259,10 +259,10 @@ class FinetuneConfig:
     """PPO on the student's own observations after distillation (DAgger -> RL), regularised toward the teacher.
 
     The actor is the distilled student (its encoder over the proprio history and its head) with a learned
-    Gaussian std; the critic starts as the teacher's value function on the privileged observation (the
-    asymmetric actor-critic of rsl_rl's and mjlab's fine-tuning), and the teacher relabels every visited state
-    so the loss keeps bc_coef ||mu_student - a_teacher||^2 beside PPO's. Discount, GAE lambda and reward scale
-    are the teacher run's: the value function it starts from was fit under them."""
+    Gaussian std; the critic starts as the teacher's value function on the privileged observation (an
+    asymmetric actor-critic, as rsl_rl's separate critic observations allow), and the teacher relabels every
+    visited state so the loss keeps bc_coef ||mu_student - a_teacher||^2 beside PPO's. Discount, GAE lambda and
+    reward scale are the teacher run's: the value function it starts from was fit under them."""
 
     updates: int = 60
     """PPO updates (each unroll_length steps of every env)."""
