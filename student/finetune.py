@@ -54,19 +54,13 @@ class TrainState:
 
 @flax.struct.dataclass
 class Minibatch:
-    """Flattened transitions; the actor's input windows are rebuilt from (env, step) indices."""
+    """Flattened transitions: PPO's (its obs the critic's input, normalized by the teacher's statistics), the
+    teacher's action labels, and the (env, step) indices the actor's input windows are rebuilt from."""
 
+    ppo: losses.Batch
+    teacher_action: jax.Array  # [N, A]
     env: jax.Array  # [N] int32
     step: jax.Array  # [N] int32
-    critic_obs: jax.Array  # [N, privileged] normalized by the teacher's statistics
-    action: jax.Array
-    log_prob: jax.Array
-    old_mean: jax.Array
-    old_log_std: jax.Array
-    value: jax.Array
-    advantage: jax.Array
-    target: jax.Array
-    teacher_action: jax.Array
 
 
 @dataclass(frozen=True)
@@ -173,10 +167,8 @@ def make_finetune(
         )
         t_idx, e_idx = jnp.meshgrid(jnp.arange(f.unroll_length), jnp.arange(run.num_envs), indexing="ij")
         flat = lambda x: x.reshape((batch_size, *x.shape[2:]))  # noqa: E731  [T, B, ...] -> [T*B, ...]
-        data = Minibatch(
-            env=flat(e_idx),
-            step=flat(t_idx),
-            critic_obs=flat(out["critic_obs"]),
+        ppo = losses.Batch(
+            obs=flat(out["critic_obs"]),
             action=flat(out["action"]),
             log_prob=flat(teacher_networks.gaussian_log_prob(out["mean"], out["log_std"], out["action"])),
             old_mean=flat(out["mean"]),
@@ -184,8 +176,8 @@ def make_finetune(
             value=flat(values),
             advantage=flat(advantages),
             target=flat(targets),
-            teacher_action=flat(out["teacher_action"]),
         )
+        data = Minibatch(ppo=ppo, teacher_action=flat(out["teacher_action"]), env=flat(e_idx), step=flat(t_idx))
         actor_on = (ts.updates >= f.critic_warmup).astype(jnp.float32)
         stats = params.actor
 
@@ -226,7 +218,7 @@ def make_finetune(
             **summarize_rollout(out["metrics"], out["done"], out["reward"]),
             **jax.tree.map(jnp.mean, sgd_metrics),
             "optim/learning_rate": lr,
-            "policy/std": jnp.mean(jnp.exp(clamp(log_std, log_std))),
+            "policy/std": jnp.mean(jnp.exp(jnp.maximum(log_std, log_min_std))),
             "value/mean": jnp.mean(values),
             "optim/actor_on": actor_on,
         }
@@ -235,12 +227,10 @@ def make_finetune(
     def _loss(actor: networks.StudentParams, log_std, critic, segments, mb: Minibatch, actor_on: jax.Array):
         mean = actor_mean(actor, segments, mb.env, mb.step)
         log_std = clamp(log_std, mean)
-        new_value = value(critic, mb.critic_obs)
-        log_prob = teacher_networks.gaussian_log_prob(mean, log_std, mb.action)
+        old = mb.ppo
+        new_value = value(critic, old.obs)
+        log_prob = teacher_networks.gaussian_log_prob(mean, log_std, old.action)
         entropy = teacher_networks.gaussian_entropy(log_std)
-        old = losses.Batch(
-            mb.critic_obs, mb.action, mb.log_prob, mb.old_mean, mb.old_log_std, mb.value, mb.advantage, mb.target
-        )
         ppo, metrics = losses.ppo_loss(
             log_prob, new_value, entropy, old, f.clip_epsilon, p.value_clip, f.value_coef, f.entropy_coef
         )
@@ -248,7 +238,7 @@ def make_finetune(
         value_part = f.value_coef * metrics["loss/value"]
         # warm-up (actor_on = 0): the value loss alone, so the actor's and the std's gradients are zero
         loss = value_part + actor_on * (ppo - value_part + f.bc_coef * bc)
-        kl = jnp.mean(teacher_networks.gaussian_kl(mb.old_mean, mb.old_log_std, mean, log_std))
+        kl = jnp.mean(teacher_networks.gaussian_kl(old.old_mean, old.old_log_std, mean, log_std))
         return loss, {**metrics, "loss/bc": bc, "loss/kl": kl}
 
     def actor_mean(actor: networks.StudentParams, segments: buffer_lib.Segments, env_idx: jax.Array, t: jax.Array):
