@@ -58,6 +58,9 @@ class MujocoTwin:
         self.delay = latency_steps(cfg, latency_s)  # physics steps
         t = cfg.terrain
         base = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
+        # Sensors off, as in MJX (robot.to_mjx): nothing here reads sensordata, and they are outputs only (the
+        # trajectory is bit-identical), but the accelerometer costs an extra RNE pass every physics step.
+        base.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_SENSOR
         self.models = [copy.deepcopy(base) for _ in range(num_envs)]
         self.datas = [mujoco.MjData(m) for m in self.models]
         self.fields = randomize.ModelFields(base)

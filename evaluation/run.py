@@ -126,8 +126,9 @@ def evaluate(
         for ms in run.latency_ms
     }
     jobs = len(policies) * -(-len(episodes) // POLICY_BATCH)
-    with worker_pool(run.workers or min(os.cpu_count() or 1, jobs)) as pool:
-        results = run_policies(cfg, policies, episodes, run.nominal, pool)
+    workers = run.workers or min(os.cpu_count() or 1, jobs)
+    with worker_pool(workers) as pool:
+        results = run_policies(cfg, policies, episodes, run.nominal, pool, workers=workers)
     rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
     if table:
         report.print_table(rows)

@@ -1,13 +1,15 @@
-"""Episodes in C MuJoCo (the twin): fixed-size lockstep groups, in this process or on worker processes.
+"""Episodes in C MuJoCo (the twin): fixed-size lockstep chunks, in this process or on worker processes.
 
-A group is up to POLICY_BATCH (16) episodes stepped together with one policy instance and one policy call per
-control step, its observation batch padded to POLICY_BATCH rows. XLA computes a row of a batched call the same way
-whatever the other rows hold and wherever the row sits, but not for every batch size (a matmul of 1 or 64 rows
-can differ in the last bit from one of 16 or 32, and a walking robot turns that into a different episode), so with
-the size fixed an episode's result depends on the episode alone: not on the suite, its group or the worker
-count. Groups run in this process or on a pool of worker processes kept for a whole `train.py eval` (threads
-scale to 1.1-1.3x on two cores: the twin's many small numpy operations hold the GIL), each building a policy
-once and keeping it for every group it runs.
+A chunk is up to POLICY_BATCH (16) episodes with one policy instance and one policy call per control step, its
+observation batch padded to POLICY_BATCH rows. XLA computes a row of a batched call the same way whatever the
+other rows hold and wherever the row sits, but not for every batch size (a matmul of 1 or 64 rows can differ in
+the last bit from one of 16 or 32, and a walking robot turns that into a different episode), so with the size
+fixed an episode's result depends on the episode alone: not on the suite, its chunk, its group or the worker
+count. A group is up to MAX_CHUNKS chunks stepped in one twin, whose NumPy is batched over all its envs (the
+physics and the twin's NumPy are per env: one env's numbers do not depend on the others'). Groups run in this
+process or on a pool of worker processes kept for a whole `train.py eval` (threads scale to 1.1-1.3x on two
+cores: the twin's many small numpy operations hold the GIL), each loading a policy once and keeping it for
+every group it runs.
 """
 
 from __future__ import annotations
@@ -23,10 +25,11 @@ import numpy as np
 
 from envs.config import EnvConfig
 from evaluation.episodes import Episode, command_at, episode_dr, episode_map, identity_seed, nominal_config, start_qpos
-from evaluation.policy import Policy, PolicyFactory
+from evaluation.policy import PolicyFactory
 from evaluation.tally import EpisodeResult, Tally
 
 POLICY_BATCH = 16  # rows of every policy call
+MAX_CHUNKS = 4  # policy chunks of one twin (64 episodes)
 
 
 def pad_rows(x: np.ndarray, rows: int) -> np.ndarray:
@@ -35,9 +38,10 @@ def pad_rows(x: np.ndarray, rows: int) -> np.ndarray:
 
 
 def run_group(
-    cfg: EnvConfig, policy: Policy, episodes: Sequence[Episode], nominal: bool, latency_s: float = 0.0
+    cfg: EnvConfig, factory: PolicyFactory, episodes: Sequence[Episode], nominal: bool, latency_s: float = 0.0
 ) -> list[EpisodeResult]:
-    """Up to POLICY_BATCH episodes in lockstep in one twin, `policy` acting on them all (padded)."""
+    """Episodes in lockstep in one twin, in chunks of POLICY_BATCH: each chunk has its own policy (built by
+    `factory`) and one call per control step on its rows, padded, until its last episode ends."""
     from envs.twin import MujocoTwin
 
     cfg = nominal_config(cfg) if nominal else cfg
@@ -55,13 +59,19 @@ def run_group(
         heading=np.array([h for _, h in first_commands]),
     )
     changes = _command_changes(cfg, episodes)
+    chunks = [slice(i, min(i + POLICY_BATCH, n)) for i in range(0, n, POLICY_BATCH)]
+    policies = [factory() for _ in chunks]
     first = np.ones(n, bool)
+    actions = np.zeros((n, twin.last_action.shape[1]), np.float32)
     pushes = Pushes(cfg, [identity_seed(ep, "pushes") for ep in episodes], enabled=not nominal)
     for t in range(cfg.episode_steps):
         for i, command, heading in changes.get(t, ()):
             twin.set_command(i, command, heading)
-        padded = {k: pad_rows(v, POLICY_BATCH) for k, v in obs.items()}
-        actions = np.asarray(policy(padded, pad_rows(first, POLICY_BATCH)), np.float32)[:n]
+        for rows, policy in zip(chunks, policies):
+            if tally.alive[rows].any():  # (a chunk whose episodes all ended is not called again)
+                padded = {k: pad_rows(v[rows], POLICY_BATCH) for k, v in obs.items()}
+                out = policy(padded, pad_rows(first[rows], POLICY_BATCH))
+                actions[rows] = np.asarray(out, np.float32)[: rows.stop - rows.start]
         first[:] = False
         pushes.apply(twin, t)
         obs, info = twin.step(actions, tally.alive)
@@ -112,7 +122,7 @@ class Pushes:
 def _run_group_job(job: tuple) -> list[EpisodeResult]:
     """A worker process's task: one group (the policy built, or taken from the process's cache, by its factory)."""
     cfg, factory, group, nominal, latency_s = job
-    return run_group(cfg, factory(), group, nominal, latency_s)
+    return run_group(cfg, factory, group, nominal, latency_s)
 
 
 @contextlib.contextmanager
@@ -137,9 +147,17 @@ def run_episodes(
     nominal: bool = False,
     pool: Any = None,
     latency_s: float = 0.0,
+    chunks_per_group: int | None = None,
 ) -> list[EpisodeResult]:
     """Roll out every episode under one policy (see run_policies); results in the order of `episodes`."""
-    return run_policies(cfg, {"": (factory, latency_s)}, episodes, nominal, pool)[""]
+    return run_policies(cfg, {"": (factory, latency_s)}, episodes, nominal, pool, chunks_per_group)[""]
+
+
+def chunks_for(chunks: int, workers: int) -> int:
+    """Policy chunks per group: as many as keep two groups per worker, at most MAX_CHUNKS. A twin's batched
+    NumPy costs much the same for 16 envs as for 64 (three groups of 16 episodes: 8.4-9.6 s, one of 48: 7.4-8.5 s),
+    but too few groups leave a worker idle at the end."""
+    return max(1, min(MAX_CHUNKS, chunks // (2 * max(workers, 1))))
 
 
 def run_policies(
@@ -148,16 +166,21 @@ def run_policies(
     episodes: Sequence[Episode],
     nominal: bool = False,
     pool: Any = None,
+    chunks_per_group: int | None = None,
+    workers: int = 1,
 ) -> dict[str, list[EpisodeResult]]:
-    """Every episode under every named (policy factory, latency [s]), in groups of POLICY_BATCH, in this process
-    or on `pool` (worker_pool: all policies' groups in one queue, so no worker waits for another policy to end);
-    each policy's results in the order of `episodes`.
+    """Every episode under every named (policy factory, latency [s]), in groups of `chunks_per_group` policy
+    chunks (default: `chunks_for` the suite and the number of `workers`), in this process or on `pool`
+    (worker_pool: all policies' groups in one queue, so no worker waits for another policy to end); each policy's
+    results in the order of `episodes`.
 
-    A group steps until its longest episode ends, its policy batch full size all along, so episodes of one
-    command class (of similar length: `stand` and `turning` never reach the map's edge) are grouped together, the
-    longest first so that the workers finish together. Grouping changes no result (see the module docstring)."""
+    A chunk's policy is called until its longest episode ends, so episodes of one command class (of similar length:
+    `stand` and `turning` never reach the map's edge) are chunked together, the longest first so that the workers
+    finish together. Chunking and grouping change no result (see the module docstring)."""
     order = sorted(range(len(episodes)), key=lambda i: (-_expected_length(episodes[i]), i))
-    groups = [order[i : i + POLICY_BATCH] for i in range(0, len(order), POLICY_BATCH)]
+    chunks = -(-len(order) // POLICY_BATCH)
+    size = POLICY_BATCH * (chunks_per_group or chunks_for(chunks * len(policies), workers))
+    groups = [order[i : i + size] for i in range(0, len(order), size)]
     tasks = [(name, group) for group in groups for name in policies]  # longest groups of every policy first
     jobs = [(cfg, policies[name][0], [episodes[i] for i in group], nominal, policies[name][1]) for name, group in tasks]
     use_pool = pool is not None and len(jobs) > 1

@@ -89,7 +89,8 @@ def same(result: object) -> str:
 
 def test_an_episode_is_the_same_alone_in_a_full_batch_and_on_any_worker_count(dummy_teacher: pathlib.Path) -> None:
     """A JAX policy (the dummy teacher) on 34 episodes: three groups on two worker processes, the same episodes in
-    this process, and episode 33 (the last group's) and episode 5 each run alone give identical results."""
+    this process, all three chunks in one twin, and episode 33 (the last chunk's) and episode 5 each run alone give
+    identical results."""
     from pipeline.policies import policy_factories
 
     env_cfg, factories = policy_factories((str(dummy_teacher),))
@@ -97,8 +98,10 @@ def test_an_episode_is_the_same_alone_in_a_full_batch_and_on_any_worker_count(du
     eps = episodes.suite(levels=(0, 9), seeds=2, terrains=envs.TERRAIN_NAMES, commands=("forward", "turning"))[:34]
     with worker_pool(2) as pool:
         two = run_episodes(env_cfg, factory, eps, pool=pool)
-    one = run_episodes(env_cfg, factory, eps)
+    one = run_episodes(env_cfg, factory, eps, chunks_per_group=1)
     assert [same(r) for r in two] == [same(r) for r in one]
+    grouped = run_episodes(env_cfg, factory, eps, chunks_per_group=3)
+    assert [same(r) for r in grouped] == [same(r) for r in one]
     for k in (5, 33):
         (alone,) = run_episodes(env_cfg, factory, [eps[k]])
         assert same(alone) == same(two[k]), k
