@@ -5,7 +5,7 @@ observation batch padded to POLICY_BATCH rows. XLA computes a row of a batched c
 other rows hold and wherever the row sits, but not for every batch size (a matmul of 1 or 64 rows can differ in
 the last bit from one of 16 or 32, and a walking robot turns that into a different episode), so with the size
 fixed an episode's result depends on the episode alone: not on the suite, its chunk, its group or the worker
-count. A group is up to MAX_CHUNKS chunks stepped in one twin, whose NumPy is batched over all its envs (the
+count. A group is up to MAX_CHUNKS (8) chunks stepped in one twin, whose NumPy is batched over all its envs (the
 physics and the twin's NumPy are per env: one env's numbers do not depend on the others'). Groups run in this
 process or on a pool of worker processes kept for a whole `train.py eval` (threads scale to 1.1-1.3x on two
 cores: the twin's many small numpy operations hold the GIL), each loading a policy once and keeping it for
@@ -29,7 +29,7 @@ from evaluation.policy import PolicyFactory
 from evaluation.tally import EpisodeResult, Tally
 
 POLICY_BATCH = 16  # rows of every policy call
-MAX_CHUNKS = 4  # policy chunks of one twin (64 episodes)
+MAX_CHUNKS = 8  # policy chunks of one twin (128 episodes)
 
 
 def pad_rows(x: np.ndarray, rows: int) -> np.ndarray:
@@ -155,8 +155,9 @@ def run_episodes(
 
 def chunks_for(chunks: int, workers: int) -> int:
     """Policy chunks per group: as many as keep two groups per worker, at most MAX_CHUNKS. A twin's batched
-    NumPy costs much the same for 16 envs as for 64 (three groups of 16 episodes: 8.4-9.6 s, one of 48: 7.4-8.5 s),
-    but too few groups leave a worker idle at the end."""
+    NumPy costs much the same for 16 envs as for 128 (the shipped student, one process: three groups of 16
+    episodes 8.4-9.6 s, one of 48 7.4-8.5 s; two of 64 14.8-17.0 s, one of 128 13.9-14.0 s), but too few groups
+    leave a worker idle at the end."""
     return max(1, min(MAX_CHUNKS, chunks // (2 * max(workers, 1))))
 
 
