@@ -120,7 +120,8 @@ class Pushes:
 
 
 def _run_group_job(job: tuple) -> list[EpisodeResult]:
-    """A worker process's task: one group (the policy built, or taken from the process's cache, by its factory)."""
+    """A worker process's task: one group (each chunk's policy built by the factory, from the process's cache of
+    loaded checkpoints)."""
     cfg, factory, group, nominal, latency_s = job
     return run_group(cfg, factory, group, nominal, latency_s)
 
