@@ -17,6 +17,9 @@
 #                    checkpoint, terrain, metrics.csv and policy.onnx (carry that folder, unpacked, into the next call)
 #   finetune SECS    PPO fine-tuning of a distilled student (train.py finetune; STUDENT, TEACHER, FINETUNE_FLAGS), at
 #                    most SECS seconds, bringing back $OUT/${NAME:-finetune}.tar: best/, final/, rows.json, metrics.csv
+#                    (EVAL="--full --split dev": then the CPU suite of best/ beside STUDENT on this machine's cores,
+#                    its suite.json in the tar as eval/; for tuning only: another CPU's last bits differ, so
+#                    reported numbers come from the 2-core machine of benchmarks/RESULTS.md)
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
@@ -41,6 +44,12 @@ if [ -n "${CACHE:-}" ]; then
   export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 fi
 log=$OUT/log_${NAME:-$mode}.txt
+host_eval() {  # host_eval OUT_DIR POLICY...: the CPU suite (EVAL's flags) on this machine's cores, into OUT_DIR
+  local dir=$1; shift
+  [ -n "${EVAL:-}" ] || return 0
+  JAX_PLATFORMS=cpu timeout ${EVAL_SECONDS:-240} python3 train.py eval --policy "$@" --workers $(( $(nproc) - 1 )) \
+    --out-dir "$dir" $EVAL 2>&1 | grep -E "success|error|Error" | tee -a "$log"
+}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
@@ -79,7 +88,9 @@ if [ "$mode" = distillers ]; then
 for f in sorted(d.glob('j*/distillers.json'), key=lambda f: int(f.parent.name[1:])): rows.update(json.loads(f.read_text()))
 (d / 'distillers.json').write_text(json.dumps(rows, indent=1))" $d
   for j in $d/j*/; do mv $(ls -d "$j"rsl_* "$j"brax_bc* "$j"ours_* 2>/dev/null) $d/ 2>/dev/null; done
-  (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_* brax_bc* ours_* 2>/dev/null))
+  students=$(ls -d $d/rsl_* $d/brax_bc* $d/ours_* 2>/dev/null)
+  [ -n "$students" ] && host_eval $d/eval $students  # (EVAL: as in finetune mode below)
+  (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_* brax_bc* ours_* eval/suite.json 2>/dev/null))
   tar tvf "$OUT/distillers.tar" | tee -a "$log"
   exit 0
 fi
@@ -104,7 +115,8 @@ if [ "$mode" = finetune ]; then
     --teacher "${TEACHER:-checkpoints/teacher}" --run-dir "$frun" ${FINETUNE_FLAGS:-} 2>&1 | tr '\r' '\n' \
     | grep -v "Failed to import" | awk '!/update\/s|s\/update/ || NR % 10 == 0' | tee -a "$log"
   echo "process wall-clock: $(python3 -c "print(round($(date +%s.%N) - $t_start, 1))") s" | tee -a "$log"
-  (cd "$frun" && tar cf "$OUT/${NAME:-finetune}.tar" $(ls -d best final summary.json rows.json metrics.csv teacher_task.json LATEST $(cat LATEST 2>/dev/null) 2>/dev/null))
+  [ -d "$frun/best" ] && host_eval "$frun/eval" "$frun/best" "${STUDENT:-checkpoints/student}"
+  (cd "$frun" && tar cf "$OUT/${NAME:-finetune}.tar" $(ls -d best final summary.json rows.json metrics.csv teacher_task.json LATEST $(cat LATEST 2>/dev/null) eval/suite.json 2>/dev/null))
   tar tvf "$OUT/${NAME:-finetune}.tar" | tee -a "$log"
   exit 0
 fi
