@@ -27,6 +27,8 @@ from envs.config import EnvConfig, validate
 class TwinStep:
     """What one control step reports besides the observation, per env [E, ...]."""
 
+    qpos: np.ndarray  # [E, nq] the state after the step (not the observed one, which latency may delay)
+    qvel: np.ndarray  # [E, nv]
     fell: np.ndarray  # bool
     edge: np.ndarray  # bool
     foot_force: np.ndarray  # [E, 4] [N]
@@ -69,6 +71,7 @@ class MujocoTwin:
         self.foot_geoms = robot.ids(base, mujoco.mjtObj.mjOBJ_GEOM, robot.FEET)
         self.foot_of_geom = np.full(base.ngeom, -1)  # geom id -> foot index 0..3 (FR, FL, RR, RL), else -1
         self.foot_of_geom[self.foot_geoms] = np.arange(len(self.foot_geoms))
+        self.foot_of_geom_list = self.foot_of_geom.tolist()  # (read per contact: a list is faster to index)
         self.calf_bodies = robot.ids(base, mujoco.mjtObj.mjOBJ_BODY, robot.CALVES)
         self.trunk_body = base.body(robot.TRUNK).id
         self.mass = float(base.body_subtreemass[1])
@@ -170,12 +173,13 @@ class MujocoTwin:
         seen_force = seen_force.copy()
         targets = self.default_pose + cfg.action_scale * actions - self.joint_offset  # [E, 12]
         active_envs = np.flatnonzero(active)
+        substeps = cfg.substeps
         for i in active_envs:
             m, d = self.models[i], self.datas[i]
             d.xfrc_applied[self.trunk_body, :3] = self.push_world[i]
             if self.delay == 0:
                 d.ctrl[:] = targets[i]
-                mujoco.mj_step(m, d, nstep=cfg.substeps)
+                mujoco.mj_step(m, d, nstep=substeps)
                 self.foot_force[i] = self._foot_forces(d)
                 seen_qpos[i], seen_qvel[i], seen_force[i] = d.qpos, d.qvel, self.foot_force[i]
             else:
@@ -195,6 +199,8 @@ class MujocoTwin:
         )
         edge = np.abs(qpos[:, 0:2]).max(axis=1) > cfg.terrain.half_extent - cfg.edge_margin
         info = TwinStep(
+            qpos=qpos,
+            qvel=qvel,
             fell=fell,
             edge=edge,
             foot_force=self.foot_force.copy(),
@@ -227,10 +233,9 @@ class MujocoTwin:
         n = d.ncon
         if n == 0:
             return force
-        contact = d.contact
-        feet = self.foot_of_geom[contact.geom[:n]].max(axis=1).tolist()  # -1: no foot in the pair
-        efc = d.efc_force
-        for foot, a in zip(feet, contact.efc_address[:n].tolist()):
+        contact, efc, foot_of = d.contact, d.efc_force, self.foot_of_geom_list
+        for (g1, g2), a in zip(contact.geom[:n].tolist(), contact.efc_address[:n].tolist()):
+            foot = max(foot_of[g1], foot_of[g2])  # -1: no foot in the pair
             if foot >= 0 and a >= 0:  # knee contacts may have condim 1 (one row): leave them out
                 rows = efc[a : a + 4].tolist()
                 force[foot] += ((rows[0] + rows[1]) + rows[2]) + rows[3]

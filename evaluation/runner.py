@@ -75,7 +75,7 @@ def run_group(
         first[:] = False
         pushes.apply(twin, t)
         obs, info = twin.step(actions, tally.alive)
-        tally.add(twin.qpos, twin.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
+        tally.add(info.qpos, info.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
         if not tally.alive.any():
             break
     return tally.results()
@@ -115,7 +115,7 @@ class Pushes:
                 twin.set_push(i, np.array([math.cos(angle), math.sin(angle), 0.0]) * magnitude)
                 self.end[i] = t + math.ceil(self.r.push_duration_s / self.dt)
                 self.next[i] = t + self._interval(rng)
-            elif t >= self.end[i]:
+            elif t == self.end[i]:  # (the push ends; the force stays zero until the next one)
                 twin.set_push(i, np.zeros(3))
 
 

@@ -167,6 +167,10 @@ class StudentEvalPolicy:
         h = self.student.run.network.history_len
         if self.history is None or self.history.shape[0] != frame.shape[0]:
             self.history = np.repeat(frame[:, None], h, axis=1)
-        self.history = networks.push_frame(self.history, frame, np.asarray(first, bool), xp=np)
+        # networks.push_frame's window, shifted in place (the call below has returned before the next shift)
+        first = np.asarray(first, bool)
+        self.history[:, :-1] = self.history[:, 1:]
+        self.history[:, -1] = frame
+        self.history[first] = frame[first, None]
         action, _ = self.student.apply(self.student.params, self.history)
         return np.asarray(action)
