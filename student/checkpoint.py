@@ -167,10 +167,14 @@ class StudentEvalPolicy:
         h = self.student.run.network.history_len
         if self.history is None or self.history.shape[0] != frame.shape[0]:
             self.history = np.repeat(frame[:, None], h, axis=1)
-        # networks.push_frame's window, shifted in place (the call below has returned before the next shift)
-        first = np.asarray(first, bool)
-        self.history[:, :-1] = self.history[:, 1:]
-        self.history[:, -1] = frame
-        self.history[first] = frame[first, None]
+        push_in_place(self.history, frame, np.asarray(first, bool))  # (the call below returns before the next)
         action, _ = self.student.apply(self.student.params, self.history)
         return np.asarray(action)
+
+
+def push_in_place(history: np.ndarray, frame: np.ndarray, first: np.ndarray) -> None:
+    """networks.push_frame's rule on host arrays, without a new window each step: histories [B, H, P] shift by
+    one frame [B, P]; where `first` [B], the window becomes the frame repeated."""
+    history[:, :-1] = history[:, 1:]
+    history[:, -1] = frame
+    history[first] = frame[first, None]

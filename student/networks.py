@@ -9,7 +9,6 @@ for the proprio slices (frozen), so a head copied from the teacher sees the inpu
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 import flax.linen as nn
 import flax.struct
@@ -163,10 +162,10 @@ def make_apply(net: Student) -> Callable[[StudentParams, jax.Array], tuple[jax.A
     return apply
 
 
-def push_frame(history: jax.Array, frame: jax.Array, reset: jax.Array, xp: Any = jnp) -> jax.Array:
+def push_frame(history: jax.Array, frame: jax.Array, reset: jax.Array) -> jax.Array:
     """Append a frame [B, P] to histories [B, H, P]; where `reset` [B], the window becomes the frame repeated
-    (an episode's history never reaches into the previous episode). `xp`: jnp (training) or np (evaluation, one
-    host array per step instead of a device op each)."""
-    rolled = xp.concatenate([history[:, 1:], frame[:, None]], axis=1)
-    fresh = xp.broadcast_to(frame[:, None], history.shape)
-    return xp.where(reset[:, None, None], fresh, rolled)
+    (an episode's history never reaches into the previous episode). The evaluation's NumPy copy of this rule is
+    student/checkpoint.py's push_in_place."""
+    rolled = jnp.concatenate([history[:, 1:], frame[:, None]], axis=1)
+    fresh = jnp.broadcast_to(frame[:, None], history.shape)
+    return jnp.where(reset[:, None, None], fresh, rolled)

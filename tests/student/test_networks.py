@@ -72,3 +72,19 @@ def test_the_gru_encoder_reads_the_window_oldest_first_and_keeps_batch_shapes() 
     # the state after the newest frame: changing the newest frame changes z, and so does the oldest (recurrence)
     for t in (0, -1):
         assert not np.allclose(enc.apply(params, history.at[..., t, :].add(1.0)), z)
+
+
+def test_the_evaluations_in_place_window_is_the_training_rule() -> None:
+    """student.checkpoint.push_in_place (the CPU suite's student) gives push_frame's windows, resets included."""
+    from student.checkpoint import push_in_place
+
+    rng = np.random.default_rng(0)
+    frames = rng.normal(size=(6, 3, 5)).astype(np.float32)  # steps x envs x proprio
+    firsts = rng.random((6, 3)) < 0.3
+    firsts[0] = True
+    host = np.repeat(frames[0][:, None], 4, axis=1)
+    device = jnp.asarray(host)
+    for frame, first in zip(frames, firsts):
+        push_in_place(host, frame, first)
+        device = networks.push_frame(device, jnp.asarray(frame), jnp.asarray(first))
+        np.testing.assert_array_equal(host, np.asarray(device))
