@@ -34,7 +34,8 @@
 set -uo pipefail
 mode=$1
 minutes=$2
-source .whl/install-on-gpu.sh || exit 1
+# WHEELS_INSTALLED=1: the caller has sourced it already (two modes run side by side must not reinstall under each other)
+[ -n "${WHEELS_INSTALLED:-}" ] || source .whl/install-on-gpu.sh || exit 1
 export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_FLAGS=--xla_gpu_triton_gemm_any=true
 if [ -n "${CACHE:-}" ]; then
   # CACHE=1: later runs of this call (or of a later call on the same warm machine) reuse the programs the

@@ -67,7 +67,7 @@ def dagger_rate(teacher_path: str, cfg, devices: int, num_envs: int, iterations:
     env = envs.Go1Env(teacher.run.env if cfg is None else cfg)
     mesh = sharding.make_mesh(devices) if devices > 1 else None
     fns = make_dagger(env, teacher, run, lambda tree, n: sharding.constrain(mesh, tree, n))
-    progs = make_programs(fns, run, env, teacher.run.network.latent_size, mesh)
+    progs = make_programs(fns, run, env, mesh)
     fs, rs = progs.init(jax.random.PRNGKey(0))
     data, _ = progs.new_buffers()
 

@@ -73,7 +73,9 @@ def weights(path: str | pathlib.Path) -> tuple[str, dict[str, np.ndarray], dict[
         arrays["conv_dilations"] = np.array(_conv_dilations(s.run.network, len(convs)), np.int32)  # 0: pair conv
         # `nn.Dense(latent)(nn.elu(nn.Dense(128)(x)))` creates the outer layer first: Dense_1 is the latent's.
         arrays["hidden/w"], arrays["hidden/b"] = _dense(enc["Dense_2"])
-        arrays["latent/w"], arrays["latent/b"] = _dense(enc["Dense_1"])
+        w, b = _dense(enc["Dense_1"])  # the latent's estimate, then the auxiliary targets' (not exported)
+        z = s.teacher_run.network.latent_size
+        arrays["latent/w"], arrays["latent/b"] = w[..., :z], b[:z]
         for i, (w, b) in enumerate(_mlp_layers(p["head"])):
             arrays[f"head/{i}/w"], arrays[f"head/{i}/b"] = w, b
         h = s.run.network.history_len

@@ -89,7 +89,7 @@ def read_config(path: pathlib.Path) -> tuple[StudentRun, TeacherRun, str, observ
 def template(run: StudentRun, teacher_run: TeacherRun) -> tuple[networks.Student, networks.StudentParams]:
     """The network and the shapes and dtypes of its params (nothing is initialised: for deserialization)."""
     proprio = observations.sizes(teacher_run.env)["proprio"]
-    net = networks.make_network(run.network, teacher_run.network, robot.NUM_JOINTS)
+    net = networks.make_network(run.network, teacher_run.network, robot.NUM_JOINTS, teacher_run.env)
 
     def init() -> networks.StudentParams:
         weights = net.init(jax.random.PRNGKey(0), jnp.zeros((1, run.network.history_len, proprio)))

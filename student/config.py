@@ -10,6 +10,7 @@ from typing import Literal
 
 from common.errors import check, check_range
 from common.sharding import Distributed
+from envs import observations
 from envs.config import EnvConfig
 
 Mode = Literal["dagger", "bc"]
@@ -39,6 +40,11 @@ class StudentNetworkConfig:
     freeze_head: bool = False
     """Keep the head at the teacher's policy MLP and train only the encoder (RMA's second phase: the student
     learns to estimate the latent, the teacher's controller acts on it); needs head_from_teacher."""
+    aux_targets: tuple[str, ...] = ()
+    """Privileged observation slices the encoder also estimates beside the latent (e.g. base_lin_vel
+    foot_contact: what a state estimator learns from proprioception, as in Ji et al. 2022's concurrent
+    estimator); their estimates are extra outputs of the encoder's last layer that the head does not read, so
+    they shape the encoder's features only. () trains on the latent alone."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,8 @@ class DaggerConfig:
     """Adam learning rate (Lee et al.'s student)."""
     latent_coef: float = 1.0
     """lambda of the latent loss ||z_student - z_teacher||^2."""
+    aux_coef: float = 1.0
+    """Weight of the auxiliary loss ||y_student - y||^2 on network.aux_targets (unused without them)."""
     proximal_coef: float = 0.0
     """eta of the proximal term eta ||theta - theta_i||^2 (the regularized leader of FTRL); 0 = plain FTL."""
     max_grad_norm: float = 1.0
@@ -190,6 +198,7 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
     check(d.learning_rate > 0, "dagger.learning_rate", f"must be > 0 (e.g. 5e-4), got {d.learning_rate}")
     check(d.student_noise >= 0, "dagger.student_noise", f"must be >= 0, got {d.student_noise}")
     check(d.latent_coef >= 0 and d.proximal_coef >= 0, "dagger.latent_coef", "latent/proximal coefs must be >= 0")
+    check(d.aux_coef >= 0, "dagger.aux_coef", f"must be >= 0 (e.g. 1.0), got {d.aux_coef}")
     check(0.0 < d.holdout_fraction < 1.0, "dagger.holdout_fraction", f"must be in (0, 1), got {d.holdout_fraction}")
     hold_envs = int(math.ceil(d.holdout_fraction * run.num_envs))
     train_envs = run.num_envs - hold_envs
@@ -228,6 +237,7 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
         f"must be in [0, 1] (e.g. 0.5) or None (the teacher env's), got {d.heading_prob}",
     )
     if env is not None:
+        check_aux_targets(n.aux_targets, env)
         dt = env.physics.timestep
         steps = [x / dt for x in d.latency_s]
         check(
@@ -237,6 +247,16 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
             f"(e.g. 0 {2 * dt:g}), got {d.latency_s}",
         )
     return run
+
+
+def check_aux_targets(names: tuple[str, ...], env: EnvConfig) -> None:
+    """Each auxiliary target must be a privileged-only slice of the env's observation layout, named once."""
+    layout = observations.layout(env)
+    proprio = {name for name, _ in layout["proprio"]}
+    allowed = [name for name, _ in layout["privileged"] if name not in proprio]
+    for name in names:
+        check(name in allowed, "network.aux_targets", f"{name!r} is not a privileged-only slice; one of {allowed}")
+    check(len(set(names)) == len(names), "network.aux_targets", f"names a slice twice: {list(names)}")
 
 
 def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:

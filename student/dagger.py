@@ -4,9 +4,11 @@
     for i = 1..N:
         roll out, per env and step, the teacher's action with probability beta_i, else the student's   COLLECT
         label every visited state with the teacher's action and latent (from obs["privileged"])       (same scan)
+            (and with the auxiliary targets, slices of obs["privileged"], where network.aux_targets names any)
         l_i(pi_i) on D_i before fitting (the on-policy loss)                                           SCORE
         D <- D U D_i (device-resident frames; reservoir beyond capacity)                               AGGREGATE
         pi_{i+1} <- fit on all of D: ||a_s - a_t||^2 + lambda ||z_hat - z||^2 (+ eta ||theta - theta_i||^2)  FIT
+            (+ mu ||y_hat - y||^2 on the auxiliary targets)
         score pi_{i+1} on held-out frames and on a held-out task rollout (student alone)                EVALUATE
     best of pi_1..pi_{N+1} by the task rollout (score_batch iterates per vmapped rollout; the teacher's own
     rollout of the same start sets the bar for each command class) -> best/; pi_{N+1} ->
@@ -90,6 +92,7 @@ class DaggerFns:
     task_rollout: Callable
     split: Callable
     n_train: int  # envs whose frames are trained on; the rest are held out
+    label_size: int  # width of a frame's latent label: the teacher's latent, then the auxiliary targets
 
 
 def check_teacher_matches_env(teacher: Teacher, env_cfg: envs.EnvConfig, path: str) -> None:
@@ -114,7 +117,7 @@ def make_dagger(
     `constrain` over several devices: a fit's minibatch and the task rollout's envs split over them)."""
     d, n = run.dagger, run.network
     h, proprio = n.history_len, env.obs_sizes["proprio"]
-    net = networks.make_network(n, teacher.run.network, env.action_size)
+    net = networks.make_network(n, teacher.run.network, env.action_size, env.cfg)
     apply = networks.make_apply(net)
     optimizer = optax.chain(optax.clip_by_global_norm(d.max_grad_norm), optax.adam(d.learning_rate))
     if n.freeze_head:  # the head keeps the teacher's weights; only the encoder learns (RMA's second phase)
@@ -125,6 +128,11 @@ def make_dagger(
     frames_per_iteration = n_train * d.rollout_length
     sgd_steps = max(1, int(math.ceil(d.num_epochs * frames_per_iteration / d.minibatch_size)))
     teacher_infer = teacher.policy_params
+    latent_size, aux = teacher.run.network.latent_size, networks.aux_slices(n, env.cfg)
+
+    def latent_label(z: jax.Array, privileged: jax.Array) -> jax.Array:
+        """The teacher's latent, then the auxiliary targets read off the privileged observation."""
+        return jnp.concatenate([z, *(privileged[..., s] for s in aux)], axis=-1) if aux else z
 
     def fresh_rollout(key: jax.Array, num_envs: int) -> RolloutState:
         state = reset(jax.random.split(key, num_envs))
@@ -158,7 +166,7 @@ def make_dagger(
             )
             out = {
                 "action": a_teacher,
-                "latent": z_teacher,
+                "latent": latent_label(z_teacher, carry.env.obs["privileged"]),
                 "episode_step": carry.episode_step,
                 "frame": frame,
                 "teacher_acted": use_teacher.astype(jnp.float32),
@@ -183,9 +191,11 @@ def make_dagger(
 
     def imitation_loss(weights: dict, params: networks.StudentParams, windows: jax.Array, a: jax.Array, z: jax.Array):
         action, z_hat = apply(params.replace(network=weights), windows)
-        loss_a = jnp.mean(jnp.sum(jnp.square(action - a), axis=-1))
-        loss_z = jnp.mean(jnp.sum(jnp.square(z_hat - z), axis=-1))
-        return loss_a + d.latent_coef * loss_z, (loss_a, loss_z)
+        sq = lambda x, y: jnp.mean(jnp.sum(jnp.square(x - y), axis=-1))  # noqa: E731
+        loss_a, loss_z = sq(action, a), sq(z_hat[..., :latent_size], z[..., :latent_size])
+        loss_aux = sq(z_hat[..., latent_size:], z[..., latent_size:]) if aux else jnp.float32(0.0)
+        loss = loss_a + d.latent_coef * loss_z + (d.aux_coef * loss_aux if aux else 0.0)
+        return loss, (loss_a, loss_z, loss_aux)
 
     def dataset_loss(params: networks.StudentParams, data: buffer_lib.Buffer, key: jax.Array, num: int) -> jax.Array:
         """Imitation loss of `params` on `num` frames sampled uniformly from `data`."""
@@ -206,11 +216,11 @@ def make_dagger(
         def sgd(carry: tuple, k: jax.Array):
             weights, opt_state = carry
             w, a, z = layout(buffer_lib.sample(data, k, d.minibatch_size, h), d.minibatch_size)
-            (loss, (loss_a, loss_z)), grads = jax.value_and_grad(loss_fn, has_aux=True)(weights, w, a, z)
+            (loss, (loss_a, loss_z, loss_aux)), grads = jax.value_and_grad(loss_fn, has_aux=True)(weights, w, a, z)
             updates, opt_state = optimizer.update(grads, opt_state, weights)
-            return (optax.apply_updates(weights, updates), opt_state), (loss, loss_a, loss_z)
+            return (optax.apply_updates(weights, updates), opt_state), (loss, loss_a, loss_z, loss_aux)
 
-        (weights, opt_state), (loss, loss_a, loss_z) = jax.lax.scan(
+        (weights, opt_state), (loss, loss_a, loss_z, loss_aux) = jax.lax.scan(
             sgd, (fs.params.network, fs.opt_state), jax.random.split(key, sgd_steps)
         )
         last = max(1, sgd_steps // 4)  # the last quarter of the steps: the loss the iterate ends with
@@ -218,6 +228,7 @@ def make_dagger(
             "loss/train": jnp.mean(loss[-last:]),
             "loss/train_action": jnp.mean(loss_a[-last:]),
             "loss/train_latent": jnp.mean(loss_z[-last:]),
+            **({"loss/train_aux": jnp.mean(loss_aux[-last:])} if aux else {}),
         }
         return FitState(params=fs.params.replace(network=weights), opt_state=opt_state), metrics
 
@@ -252,6 +263,7 @@ def make_dagger(
         task_rollout=task_rollout,
         split=split,
         n_train=n_train,
+        label_size=latent_size + sum(s.stop - s.start for s in aux),
     )
 
 

@@ -2,8 +2,10 @@
 latent; a policy head with the teacher's policy-MLP shape maps [current proprio, estimated latent] to an action.
 
 `student(params, history) -> (action, z_hat)` is the interface; `history` is [..., H, proprio] of raw (noisy)
-proprioceptive observations, oldest first. Frames are standardized with the teacher's observation statistics
-for the proprio slices (frozen), so a head copied from the teacher sees the input scale it was trained on.
+proprioceptive observations, oldest first. With auxiliary targets (network.aux_targets) z_hat is the latent
+estimate followed by theirs, and the head reads the latent part only. Frames are standardized with the teacher's
+observation statistics for the proprio slices (frozen), so a head copied from the teacher sees the input scale it
+was trained on.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ import flax.struct
 import jax
 import jax.numpy as jnp
 
+from envs import observations
+from envs.config import EnvConfig
 from student.config import StudentNetworkConfig
 from teacher.config import NetworkConfig
 from teacher.networks import MLP, TeacherParams
@@ -99,20 +103,22 @@ ENCODERS = {"tcn": TCNEncoder, "gru": GRUEncoder}
 
 
 class Student(nn.Module):
-    """history [..., H, P] (standardized) -> (action [..., A], z_hat [..., Z])."""
+    """history [..., H, P] (standardized) -> (action [..., A], z_hat [..., Z + aux_size])."""
 
     cfg: StudentNetworkConfig
     teacher_net: NetworkConfig
     action_size: int
+    aux_size: int = 0  # estimates of the auxiliary targets after the latent's (network.aux_targets)
 
     def setup(self) -> None:
-        self.encoder = ENCODERS[self.cfg.encoder](self.cfg, self.teacher_net.latent_size)
+        self.encoder = ENCODERS[self.cfg.encoder](self.cfg, self.teacher_net.latent_size + self.aux_size)
         # Same shape (and module) as the teacher's policy MLP, so its weights can be copied in.
         self.head = MLP(self.teacher_net.policy_hidden, self.action_size, out_scale=0.01)
 
     def __call__(self, history: jax.Array) -> tuple[jax.Array, jax.Array]:
         z = self.encoder(history)
-        action = self.head(jnp.concatenate([history[..., -1, :], z], axis=-1))
+        latent = z[..., : self.teacher_net.latent_size]
+        action = self.head(jnp.concatenate([history[..., -1, :], latent], axis=-1))
         return action, z
 
 
@@ -125,8 +131,15 @@ class StudentParams:
     obs_std: jax.Array  # [P]
 
 
-def make_network(cfg: StudentNetworkConfig, teacher_net: NetworkConfig, action_size: int) -> Student:
-    return Student(cfg=cfg, teacher_net=teacher_net, action_size=action_size)
+def aux_slices(cfg: StudentNetworkConfig, env: EnvConfig) -> list[slice]:
+    """Where each auxiliary target lies in the env's privileged observation, in cfg.aux_targets' order."""
+    return [observations.slice_of(env, "privileged", name) for name in cfg.aux_targets]
+
+
+def make_network(cfg: StudentNetworkConfig, teacher_net: NetworkConfig, action_size: int, env: EnvConfig) -> Student:
+    """The student for `env` (the teacher's env config, which sizes the auxiliary targets)."""
+    aux_size = sum(s.stop - s.start for s in aux_slices(cfg, env))
+    return Student(cfg=cfg, teacher_net=teacher_net, action_size=action_size, aux_size=aux_size)
 
 
 def with_teacher_head(weights: dict, teacher: TeacherParams) -> dict:

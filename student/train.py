@@ -60,9 +60,7 @@ class Programs:
     place: Callable  # (fit state, rollout state, D, held-out) -> the same, laid out on the devices (a resumed run)
 
 
-def make_programs(
-    fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, latent_size: int, mesh: Mesh | None = None
-) -> Programs:
+def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, mesh: Mesh | None = None) -> Programs:
     """The loop's programs; on a `mesh` of devices (the one `fns` lays out its minibatches on), the rollouts'
     envs and the buffers' segments are split over them (common/sharding.py) and the parameters replicated, the
     same functions computing the same global batch."""
@@ -74,7 +72,7 @@ def make_programs(
 
     def new_buffers() -> tuple[buffer_lib.Buffer, buffer_lib.Buffer]:
         """The empty aggregation buffer D and the held-out one (a quarter of D's capacity)."""
-        new = lambda c: buffer_lib.empty(c, h, d.rollout_length, proprio, env.action_size, latent_size)  # noqa: E731
+        new = lambda c: buffer_lib.empty(c, h, d.rollout_length, proprio, env.action_size, fns.label_size)  # noqa: E731
         return sharding.place(mesh, (new(capacity), new(max(1, capacity // 4))), None)
 
     def init(key: jax.Array) -> tuple[FitState, RolloutState]:
@@ -213,7 +211,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     env = envs.Go1Env(rollout_env_config(teacher.run.env, d))
     mesh = sharding.make_mesh(devices) if devices > 1 else None
     fns = make_dagger(env, teacher, cfg, lambda tree, n: sharding.constrain(mesh, tree, n))
-    progs = make_programs(fns, cfg, env, teacher.run.network.latent_size, mesh)
+    progs = make_programs(fns, cfg, env, mesh)
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)

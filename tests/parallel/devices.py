@@ -97,7 +97,7 @@ def student() -> dict:
     for devices in (1, 4):
         mesh = sharding.make_mesh(devices) if devices > 1 else None
         fns = make_dagger(env, teacher, run, lambda tree, n, mesh=mesh: sharding.constrain(mesh, tree, n))
-        programs[devices] = progs = make_programs(fns, run, env, trun.network.latent_size, mesh)
+        programs[devices] = progs = make_programs(fns, run, env, mesh)
         fs, rs = progs.init(jax.random.PRNGKey(5))
         data, hold = progs.new_buffers()
         rs, segments, _ = progs.collect(fs.params, rs, jax.random.PRNGKey(6), np.float32(0.5))

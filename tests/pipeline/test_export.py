@@ -4,9 +4,11 @@ onnxruntime / NumPy; a bad file is a one-line error."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ import envs
 from envs.contract import contract as env_contract
 from evaluation.exported import ExportedPolicy, read_contract
 from pipeline.export import export
+from student import checkpoint as student_ckpt
 from student.checkpoint import load_student
 from teacher.checkpoint import load_teacher
 from tests.helpers import train_main, twin_observations
@@ -69,6 +72,29 @@ def test_the_exported_students_history_follows_its_contract(recorded, tmp_path) 
         got = policy(obs, np.full(obs["proprio"].shape[0], t == 0))
         want = np.asarray(student.apply(student.params, jnp.asarray(windows[t]))[0])
         np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
+
+
+def test_a_student_with_auxiliary_targets_acts_on_its_latent_and_exports_without_them(recorded, tmp_path) -> None:
+    """The shipped student given auxiliary outputs (random extra columns of the encoder's last layer): saved, loaded
+    and exported, it gives the shipped student's actions (to 1e-5), so the head reads the latent alone."""
+    shipped = load_student(CHECKPOINTS / "student")
+    network = dataclasses.replace(shipped.run.network, aux_targets=("base_lin_vel", "foot_contact"))
+    run = dataclasses.replace(shipped.run, network=network)
+    weights = jax.tree.map(np.asarray, shipped.params.network)
+    last = weights["params"]["encoder"]["Dense_1"]
+    extra = np.random.default_rng(0).normal(size=(last["kernel"].shape[0], 7)).astype(np.float32)
+    last["kernel"] = np.concatenate([last["kernel"], extra], axis=1)
+    last["bias"] = np.concatenate([last["bias"], np.ones(7, np.float32)])
+    path = student_ckpt.save(tmp_path / "aux", run, shipped.teacher_run, shipped.params.replace(network=weights), {})
+    aux = load_student(path)
+    obs = jnp.asarray(_histories(recorded["proprio"][:20], 50))
+    want, z = (np.asarray(x) for x in shipped.apply(shipped.params, obs))
+    got, z_aux = (np.asarray(x) for x in aux.apply(aux.params, obs))
+    np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)  # (a wider last layer: another matmul's rounding)
+    np.testing.assert_allclose(z_aux[:, : z.shape[1]], z, atol=1e-5, rtol=0)
+    assert z_aux.shape[1] == z.shape[1] + 7
+    exported = ExportedPolicy(export(path, tmp_path / "aux.onnx"), OURS)
+    np.testing.assert_allclose(exported.act(np.asarray(obs), None), want, atol=1e-5, rtol=0)
 
 
 def test_eval_scores_exported_files_and_names_what_is_wrong_with_a_bad_one(tmp_path) -> None:

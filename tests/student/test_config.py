@@ -56,3 +56,15 @@ def test_invalid_student_config_names_the_field(change: dict, field: str) -> Non
     off_grid = dataclasses.replace(StudentRun(), dagger=DaggerConfig(latency_s=(0.0, 0.007)))
     with pytest.raises(ConfigError, match=r"dagger\.latency_s.*physics\.timestep"):
         validate(off_grid, smoke_config())
+
+
+def test_auxiliary_targets_must_be_privileged_only_slices() -> None:
+    cfg = smoke_config()
+    ok = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(aux_targets=("base_lin_vel", "foot_contact")))
+    assert validate(ok, cfg) == ok
+    for names, message in ((("joint_pos",), "not a privileged-only slice"), (("foot_contact",) * 2, "twice")):
+        bad = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(aux_targets=names))
+        with pytest.raises(ConfigError, match=rf"network\.aux_targets.*{message}"):
+            validate(bad, cfg)
+    with pytest.raises(ConfigError, match=r"dagger\.aux_coef"):
+        validate(dataclasses.replace(StudentRun(), dagger=DaggerConfig(aux_coef=-1.0)))

@@ -71,3 +71,40 @@ def test_frozen_head_keeps_the_teachers_policy_and_trains_the_encoder(dummy_teac
     unfrozen = dataclasses.replace(run, network=dataclasses.replace(run.network, head_from_teacher=False))
     with pytest.raises(ConfigError, match=r"network\.freeze_head"):
         validate(unfrozen)
+
+
+def test_auxiliary_targets_label_the_privileged_slices_beside_the_latent(dummy_teacher: pathlib.Path) -> None:
+    """network.aux_targets: each frame's latent label ends with the visited state's privileged slices, the encoder
+    estimates them after the latent, the head (the teacher's policy MLP) reads the latent alone, and fit scores
+    and trains them."""
+    run = resolved(dummy_teacher, pathlib.Path("unused"))
+    names = ("base_lin_vel", "foot_contact")
+    run = dataclasses.replace(run, network=dataclasses.replace(run.network, aux_targets=names))
+    teacher = teacher_ckpt.load_teacher(dummy_teacher)
+    run = validate(run, teacher.run.env)
+    env = envs.Go1Env(rollout_env_config(teacher.run.env, run.dagger))
+    fns = dagger.make_dagger(env, teacher, run)
+    z_size = teacher.run.network.latent_size
+    assert fns.label_size == z_size + 3 + 4
+    fs, rs = jax.jit(fns.init)(jax.random.PRNGKey(0))
+    _, segs, _ = jax.jit(fns.collect)(fs.params, rs, jax.random.PRNGKey(1), jnp.float32(0.0))
+    privileged = np.asarray(rs.env.obs["privileged"])  # the state of each segment's first labelled step
+    want = np.concatenate([privileged[:, networks.observations.slice_of(env.cfg, "privileged", n)] for n in names], -1)
+    np.testing.assert_array_equal(np.asarray(segs.latent[:, 0, z_size:]), want)
+    z_teacher = teacher.policy_params(teacher.params, rs.env.obs["privileged"])[1]
+    np.testing.assert_allclose(np.asarray(segs.latent[:, 0, :z_size]), np.asarray(z_teacher), atol=1e-6)
+    h = run.network.history_len
+    _, z_hat = networks.make_apply(networks.make_network(run.network, teacher.run.network, env.action_size, env.cfg))(
+        fs.params, segs.frames[:, :h]
+    )
+    assert z_hat.shape == (4, fns.label_size)
+    data = buffer_lib.add(
+        buffer_lib.empty(8, h, run.dagger.rollout_length, env.obs_sizes["proprio"], env.action_size, fns.label_size),
+        segs,
+        jax.random.PRNGKey(2),
+        True,
+    )
+    _, metrics = jax.jit(fns.fit)(fs, data, jax.random.PRNGKey(3))
+    assert float(metrics["loss/train_aux"]) > 0.0
+    total = metrics["loss/train_action"] + metrics["loss/train_latent"] + metrics["loss/train_aux"]
+    np.testing.assert_allclose(float(metrics["loss/train"]), float(total), rtol=1e-5)
