@@ -26,6 +26,7 @@ class Segments:
     episode_step: jax.Array  # [S, T] steps since the episode began, for each labelled step
     action: jax.Array  # [S, T, A] teacher action labels
     latent: jax.Array  # [S, T, Z] teacher latent labels
+    priority: jax.Array  # [S, T] ||a_student - a_teacher||^2 when collected (dagger.priority's sampling weights)
 
 
 @flax.struct.dataclass
@@ -43,22 +44,29 @@ def empty(capacity: int, history: int, steps: int, proprio: int, action: int, la
         episode_step=jnp.zeros((capacity, steps), jnp.int32),
         action=jnp.zeros((capacity, steps, action), jnp.float32),
         latent=jnp.zeros((capacity, steps, latent), jnp.float32),
+        priority=jnp.zeros((capacity, steps), jnp.float32),
     )
     return Buffer(data=data, size=jnp.int32(0), seen=jnp.int32(0))
 
 
 def from_rollout(
-    prefix: jax.Array, frames: jax.Array, episode_step: jax.Array, action: jax.Array, latent: jax.Array
+    prefix: jax.Array,
+    frames: jax.Array,
+    episode_step: jax.Array,
+    action: jax.Array,
+    latent: jax.Array,
+    priority: jax.Array,
 ) -> Segments:
     """One rollout's segments from the history its envs started with (prefix [B, H, P]) and its time-major outputs
     [T, B, ...]: the frame each step observed (the last starts the next rollout, so it is left out), the steps
-    since each episode began, and the labels."""
+    since each episode began, the labels and the student's disagreement with them."""
     swap = lambda x: jnp.swapaxes(x, 0, 1)  # noqa: E731  [T, B, ...] -> [B, T, ...]
     return Segments(
         frames=jnp.concatenate([prefix, swap(frames[:-1])], axis=1),
         episode_step=swap(episode_step),
         action=swap(action),
         latent=swap(latent),
+        priority=swap(priority),
     )
 
 
@@ -96,13 +104,52 @@ def windows(data: Segments, seg: jax.Array, t: jax.Array, history: int) -> jax.A
     return data.frames[seg[:, None], pos]
 
 
-def sample(buf: Buffer, key: jax.Array, n: int, history: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """n (window, action label, latent label) triples, uniform over the filled frames of the buffer."""
+def sample(
+    buf: Buffer, key: jax.Array, n: int, history: int, weights: Weights | None = None
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """n (window, action label, latent label) triples over the filled frames of the buffer: uniform, or drawn in
+    proportion to `weights` (priority_weights)."""
     k_seg, k_t = jax.random.split(key)
     steps = buf.data.action.shape[1]
-    seg = jax.random.randint(k_seg, (n,), 0, jnp.maximum(buf.size, 1))
-    t = jax.random.randint(k_t, (n,), 0, steps)
+    if weights is None:
+        seg = jax.random.randint(k_seg, (n,), 0, jnp.maximum(buf.size, 1))
+        t = jax.random.randint(k_t, (n,), 0, steps)
+    else:  # a segment by its total weight (inverse CDF), then a step of it by the steps' weights
+        u = jax.random.uniform(k_seg, (n,), maxval=weights.segment_cdf[-1])
+        seg = jnp.clip(jnp.searchsorted(weights.segment_cdf, u, side="right"), 0, jnp.maximum(buf.size, 1) - 1)
+        t = jax.random.categorical(k_t, jnp.log(weights.step[seg]), axis=-1)
     return windows(buf.data, seg, t, history), buf.data.action[seg, t], buf.data.latent[seg, t]
+
+
+@flax.struct.dataclass
+class Weights:
+    """Sampling weights of a buffer's frames (priority_weights)."""
+
+    step: jax.Array  # [C, T] each frame's weight, 0 beyond the filled segments
+    segment_cdf: jax.Array  # [C] running sum of the segments' total weights
+
+
+# Weight of a frame the student matched exactly, relative to the mean disagreement: it stays drawable.
+PRIORITY_FLOOR = 1e-3
+
+
+def priority_weights(buf: Buffer, alpha: float) -> Weights:
+    """Frame f's weight (d_f + PRIORITY_FLOOR * mean d)^alpha, d = the student's squared action error when the frame
+    was collected (prioritized replay's rule with the imitation loss as the error), over the filled segments. The
+    segments' sums are normalized to mean 1 before the running sum, so float32 resolves a segment's share."""
+    filled = jnp.arange(capacity(buf)) < buf.size
+    d = buf.data.priority
+    mean = jnp.sum(jnp.where(filled[:, None], d, 0.0)) / jnp.maximum(buf.size * d.shape[1], 1)
+    w = jnp.where(filled[:, None], jnp.power(d + PRIORITY_FLOOR * mean + 1e-12, alpha), 0.0)
+    seg = jnp.sum(w, axis=1)
+    seg = seg / jnp.maximum(jnp.sum(seg) / jnp.maximum(buf.size, 1), 1e-30)
+    return Weights(step=w, segment_cdf=jnp.cumsum(seg))
+
+
+def effective_share(weights: Weights, size: jax.Array) -> jax.Array:
+    """Kish's effective sample size of the weights over the filled frames, as a share of them: 1 = uniform."""
+    w = weights.step
+    return jnp.square(jnp.sum(w)) / jnp.maximum(jnp.sum(jnp.square(w)) * size * w.shape[1], 1e-30)
 
 
 def nbytes(buf: Buffer) -> int:

@@ -77,6 +77,12 @@ class DaggerConfig:
     commands.heading_prob); None keeps the teacher env's (0.8). Lower gives the student more constant-yaw-rate
     turning to learn from; the teacher was trained on both modes over the same ranges, so its labels stay in
     distribution."""
+    priority: float = 0.0
+    """alpha of disagreement-weighted fitting: minibatch frames are drawn from D with probability proportional to
+    (d_f + 0.001 mean d)^alpha, d_f = ||a_student - a_teacher||^2 of the iterate that collected frame f (its own,
+    noise-free action, whether or not it drove), so the fit dwells where the students went most wrong (prioritized
+    replay's rule, without importance weights: the weighted loss is the point). 0 draws uniformly (DAgger's
+    plain union); prioritized replay uses 0.6."""
     buffer_frames: int = 20_000_000
     """Capacity of the aggregation buffer in frames (a frame with its labels is ~0.4 KB)."""
     reservoir: bool = True
@@ -199,6 +205,7 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
     check(d.student_noise >= 0, "dagger.student_noise", f"must be >= 0, got {d.student_noise}")
     check(d.latent_coef >= 0 and d.proximal_coef >= 0, "dagger.latent_coef", "latent/proximal coefs must be >= 0")
     check(d.aux_coef >= 0, "dagger.aux_coef", f"must be >= 0 (e.g. 1.0), got {d.aux_coef}")
+    check(d.priority >= 0, "dagger.priority", f"must be >= 0 (0: uniform; e.g. 0.5), got {d.priority}")
     check(0.0 < d.holdout_fraction < 1.0, "dagger.holdout_fraction", f"must be in (0, 1), got {d.holdout_fraction}")
     hold_envs = int(math.ceil(d.holdout_fraction * run.num_envs))
     train_envs = run.num_envs - hold_envs

@@ -8,6 +8,7 @@
         l_i(pi_i) on D_i before fitting (the on-policy loss)                                           SCORE
         D <- D U D_i (device-resident frames; reservoir beyond capacity)                               AGGREGATE
         pi_{i+1} <- fit on all of D: ||a_s - a_t||^2 + lambda ||z_hat - z||^2 (+ eta ||theta - theta_i||^2)  FIT
+            (frames drawn uniformly, or with dagger.priority by how far pi_j's action was from the label in D_j)
             (+ mu ||y_hat - y||^2 on the auxiliary targets)
         score pi_{i+1} on held-out frames and on a held-out task rollout (student alone)                EVALUATE
     best of pi_1..pi_{N+1} by the task rollout (score_batch iterates per vmapped rollout; the teacher's own
@@ -152,8 +153,8 @@ def make_dagger(
         def body(carry: RolloutState, k: jax.Array):
             k_mix, k_noise = jax.random.split(k)
             a_teacher, z_teacher = teacher_infer(teacher.params, carry.env.obs["privileged"])
-            a_student, _ = apply(params, carry.history)
-            a_student = a_student + d.student_noise * jax.random.normal(k_noise, a_student.shape)
+            a_own, _ = apply(params, carry.history)
+            a_student = a_own + d.student_noise * jax.random.normal(k_noise, a_own.shape)
             use_teacher = jax.random.bernoulli(k_mix, beta_i, (a_student.shape[0],))
             action = jnp.where(use_teacher[:, None], a_teacher, a_student)
             next_env = step(carry.env, action)
@@ -167,6 +168,7 @@ def make_dagger(
             out = {
                 "action": a_teacher,
                 "latent": latent_label(z_teacher, carry.env.obs["privileged"]),
+                "priority": jnp.sum(jnp.square(a_own - a_teacher), axis=-1),  # the iterate's error here
                 "episode_step": carry.episode_step,
                 "frame": frame,
                 "teacher_acted": use_teacher.astype(jnp.float32),
@@ -178,7 +180,9 @@ def make_dagger(
 
         prefix = rs.history
         rs, out = jax.lax.scan(body, rs, jax.random.split(key, d.rollout_length))
-        segments = buffer_lib.from_rollout(prefix, out["frame"], out["episode_step"], out["action"], out["latent"])
+        segments = buffer_lib.from_rollout(
+            prefix, out["frame"], out["episode_step"], out["action"], out["latent"], out["priority"]
+        )
         metrics = {
             **summarize_rollout(out["metrics"], out["done"], out["reward"]),
             "rollout/teacher_action_fraction": jnp.mean(out["teacher_acted"]),
@@ -203,8 +207,10 @@ def make_dagger(
         return imitation_loss(params.network, params, w, a, z)[0]
 
     def fit(fs: FitState, data: buffer_lib.Buffer, key: jax.Array) -> tuple[FitState, dict[str, jax.Array]]:
-        """sgd_steps Adam steps on minibatches drawn uniformly from all of D, warm-started from pi_i."""
+        """sgd_steps Adam steps on minibatches drawn from all of D (uniformly, or by the collecting iterates'
+        disagreement under dagger.priority), warm-started from pi_i."""
         anchor = fs.params.network
+        weights_d = buffer_lib.priority_weights(data, d.priority) if d.priority > 0 else None
 
         def loss_fn(weights: dict, w: jax.Array, a: jax.Array, z: jax.Array):
             loss, aux = imitation_loss(weights, fs.params, w, a, z)
@@ -215,7 +221,7 @@ def make_dagger(
 
         def sgd(carry: tuple, k: jax.Array):
             weights, opt_state = carry
-            w, a, z = layout(buffer_lib.sample(data, k, d.minibatch_size, h), d.minibatch_size)
+            w, a, z = layout(buffer_lib.sample(data, k, d.minibatch_size, h, weights_d), d.minibatch_size)
             (loss, (loss_a, loss_z, loss_aux)), grads = jax.value_and_grad(loss_fn, has_aux=True)(weights, w, a, z)
             updates, opt_state = optimizer.update(grads, opt_state, weights)
             return (optax.apply_updates(weights, updates), opt_state), (loss, loss_a, loss_z, loss_aux)
@@ -230,6 +236,8 @@ def make_dagger(
             "loss/train_latent": jnp.mean(loss_z[-last:]),
             **({"loss/train_aux": jnp.mean(loss_aux[-last:])} if aux else {}),
         }
+        if weights_d is not None:  # how much of D the weights use (1: uniform)
+            metrics["fit/priority_effective_share"] = buffer_lib.effective_share(weights_d, data.size)
         return FitState(params=fs.params.replace(network=weights), opt_state=opt_state), metrics
 
     def task_rollout(params: networks.StudentParams, key: jax.Array, teacher_acts: jax.Array) -> dict[str, jax.Array]:

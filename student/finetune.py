@@ -144,7 +144,10 @@ def make_finetune(
         prefix = rs.history
         rs, out = jax.lax.scan(body, rs, jax.random.split(key, f.unroll_length))
         no_latent = jnp.zeros((f.unroll_length, run.num_envs, 0))  # (the update needs the windows only)
-        segments = buffer_lib.from_rollout(prefix, out["frame"], out["episode_step"], out["teacher_action"], no_latent)
+        no_priority = jnp.zeros((f.unroll_length, run.num_envs))
+        segments = buffer_lib.from_rollout(
+            prefix, out["frame"], out["episode_step"], out["teacher_action"], no_latent, no_priority
+        )
         return rs, out, segments
 
     def update(ts: TrainState, rs: RolloutState, key: jax.Array):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 from student import buffer
 
@@ -17,6 +18,7 @@ def segments(ids: np.ndarray, history: int = 2, steps: int = 3) -> buffer.Segmen
         episode_step=jnp.full((n, steps), 10, jnp.int32),
         action=jnp.zeros((n, steps, 1)),
         latent=jnp.zeros((n, steps, 1)),
+        priority=jnp.zeros((n, steps)),
     )
 
 
@@ -59,9 +61,8 @@ def test_windows_never_cross_an_episode_boundary() -> None:
     frames = jnp.arange(history - 1 + steps, dtype=jnp.float32)[None, :, None]  # frame value = its position
     # The episode that was running at the segment's start is 10 steps old; a new one starts at step 3.
     episode_step = jnp.array([[10, 11, 12, 0, 1, 2]], jnp.int32)
-    data = buffer.Segments(
-        frames=frames, episode_step=episode_step, action=jnp.zeros((1, steps, 1)), latent=jnp.zeros((1, steps, 1))
-    )
+    zeros = jnp.zeros((1, steps, 1))
+    data = buffer.Segments(frames=frames, episode_step=episode_step, action=zeros, latent=zeros, priority=zeros[..., 0])
     got = buffer.windows(data, jnp.zeros(6, jnp.int32), jnp.arange(6), history)[..., 0]
     # step t's own frame sits at position t + 3; from step 3 on, positions before 6 are padded with frame 6
     np.testing.assert_array_equal(
@@ -74,3 +75,27 @@ def test_sample_draws_only_filled_segments() -> None:
     buf = buffer.add(buffer.empty(50, 2, 3, 1, 1, 1), segments(np.arange(7) + 100), jax.random.PRNGKey(0), True)
     w, _, _ = buffer.sample(buf, jax.random.PRNGKey(1), 500, 2)
     assert set(np.unique(np.asarray(w))) <= set(range(100, 107))
+
+
+def test_prioritized_sampling_draws_frames_in_proportion_to_their_disagreement() -> None:
+    """dagger.priority: frame f is drawn with probability proportional to (d_f + 0.001 mean d)^alpha, over the
+    filled segments only. Chi-square over the 12 frames, 11 dof: P(chi2 > 31.3) = 0.001."""
+    steps, n = 4, 40_000
+    d = jnp.array([[1.0, 2.0, 0.0, 4.0], [0.5, 0.5, 8.0, 1.0], [3.0, 0.0, 0.0, 2.0]])
+    seg = segments(np.arange(3), 1, steps).replace(priority=d, action=jnp.arange(1.0, 13.0).reshape(3, steps, 1))
+    buf = buffer.add(buffer.empty(5, 1, steps, 1, 1, 1), seg, jax.random.PRNGKey(0), reservoir=True)
+    for alpha in (1.0, 0.5):
+        weights = buffer.priority_weights(buf, alpha)
+        _, a, _ = buffer.sample(buf, jax.random.PRNGKey(1), n, 1, weights)
+        counts = np.bincount(np.asarray(a[:, 0]).astype(int), minlength=13)  # label: 1 + the frame's index
+        assert counts[0] == 0  # (the empty slots' label): never drawn
+        counts = counts[1:]
+        want = np.power(np.asarray(d).ravel() + 1e-3 * float(jnp.mean(d)), alpha)
+        expected = n * want / want.sum()
+        chi2 = float(np.sum((counts - expected) ** 2 / expected))
+        assert chi2 < 31.3, (alpha, counts, expected.round())
+        assert counts[[2, 9, 10]].sum() < 0.01 * n  # frames the student matched are drawn, but seldom
+        share = float(buffer.effective_share(weights, buf.size))
+        assert 0.0 < share < 1.0
+    uniform = buffer.priority_weights(buf, 0.0)  # alpha 0 is the plain union: every frame alike
+    assert float(buffer.effective_share(uniform, buf.size)) == pytest.approx(1.0)

@@ -44,6 +44,38 @@ def test_rollout_windows_are_the_histories_the_student_saw(dummy_teacher: pathli
         np.testing.assert_array_equal(np.asarray(got), np.asarray(hist))
 
 
+def test_frames_carry_the_students_disagreement_and_priority_fits_draw_by_it(
+    dummy_teacher: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    """dagger.priority: collect stores, per frame, ||a_student - a_teacher||^2 of the iterate's own noise-free
+    action on the window it saw (whether it or the teacher drove), and the fit then draws its minibatches by it."""
+    run = resolved(dummy_teacher, tmp_path)
+    run = dataclasses.replace(run, dagger=dataclasses.replace(run.dagger, student_noise=0.5))
+    teacher = teacher_ckpt.load_teacher(dummy_teacher)
+    env = envs.Go1Env(rollout_env_config(teacher.run.env, run.dagger))
+    fns = dagger.make_dagger(env, teacher, run)
+    fs, rs = jax.jit(fns.init)(jax.random.PRNGKey(0))
+    _, segs, _ = jax.jit(fns.collect)(fs.params, rs, jax.random.PRNGKey(1), jnp.float32(0.5))
+    apply = networks.make_apply(networks.make_network(run.network, teacher.run.network, env.action_size, env.cfg))
+    h = run.network.history_len
+    for t in (0, run.dagger.rollout_length - 1):
+        a_own, _ = apply(fs.params, buffer_lib.windows(segs, jnp.arange(4), jnp.full(4, t), h))
+        want = np.sum(np.square(np.asarray(a_own) - np.asarray(segs.action[:, t])), axis=-1)
+        np.testing.assert_allclose(np.asarray(segs.priority[:, t]), want, rtol=1e-4, atol=1e-6)
+    data = buffer_lib.add(
+        buffer_lib.empty(8, h, run.dagger.rollout_length, env.obs_sizes["proprio"], env.action_size, fns.label_size),
+        segs,
+        jax.random.PRNGKey(2),
+        True,
+    )
+    prioritized = dataclasses.replace(run, dagger=dataclasses.replace(run.dagger, priority=1.0))
+    _, metrics = jax.jit(dagger.make_dagger(env, teacher, prioritized).fit)(fs, data, jax.random.PRNGKey(3))
+    assert 0.0 < float(metrics["fit/priority_effective_share"]) < 1.0
+    assert np.isfinite(float(metrics["loss/train"]))
+    _, plain = jax.jit(fns.fit)(fs, data, jax.random.PRNGKey(3))
+    assert "fit/priority_effective_share" not in plain
+
+
 def test_frozen_head_keeps_the_teachers_policy_and_trains_the_encoder(dummy_teacher: pathlib.Path) -> None:
     """network.freeze_head: fit moves the encoder only; the head stays bit-identical to the teacher's policy MLP."""
     run = resolved(dummy_teacher, pathlib.Path("unused"))
@@ -60,6 +92,7 @@ def test_frozen_head_keeps_the_teachers_policy_and_trains_the_encoder(dummy_teac
         episode_step=jnp.broadcast_to(jnp.arange(steps), (4, steps)),
         action=jax.random.normal(k[1], (4, steps, env.action_size)),
         latent=jax.random.normal(k[2], (4, steps, z_size)),
+        priority=jnp.ones((4, steps)),
     )
     data = buffer_lib.add(buffer_lib.empty(8, h, steps, p, env.action_size, z_size), segs, k[0], True)
     fitted, _ = jax.jit(fns.fit)(fs, data, jax.random.PRNGKey(2))
