@@ -179,15 +179,19 @@ def dispatch(cfg: object) -> None:
         run(cfg)
     elif isinstance(cfg, EvalRun):
         from evaluation import report
-        from evaluation.run import evaluate
+        from evaluation.run import evaluate, planned_workers, use_compile_cache
+        from evaluation.runner import worker_pool
         from evaluation.terrain_file import TerrainFileError
-        from pipeline.policies import policy_factories
+        from pipeline.policies import policy_factories, warm_up
 
-        env_cfg, factories = policy_factories(cfg.policy)
-        try:
-            _, paths, totals = evaluate(cfg, env_cfg, factories)
-        except (TerrainFileError, ValueError) as e:
-            raise SystemExit(f"eval: {e}") from None
+        use_compile_cache(cfg.compile_cache)  # (before the workers start: they inherit it)
+        workers = planned_workers(cfg)
+        with worker_pool(workers, warm_up) as pool:  # the workers import while the checkpoints load here
+            env_cfg, factories = policy_factories(cfg.policy)
+            try:
+                _, paths, totals = evaluate(cfg, env_cfg, factories, pool=pool, workers=workers)
+            except (TerrainFileError, ValueError) as e:
+                raise SystemExit(f"eval: {e}") from None
         print("\n".join(f"wrote {k}: {v}" for k, v in paths.items() if v) + "\n")
         report.print_summary(totals)
     elif isinstance(cfg, ViewRun):

@@ -13,7 +13,7 @@ from envs.twin import latency_steps
 from evaluation import report, terrain_file
 from evaluation.episodes import CommandName, Episode, Split, selection, suite
 from evaluation.policy import PolicyFactory
-from evaluation.runner import POLICY_BATCH, run_policies, worker_pool
+from evaluation.runner import run_policies, worker_count, worker_pool
 from evaluation.stats import aggregate, overall
 
 
@@ -108,12 +108,27 @@ def label(name: str, latency_ms: float, latencies: tuple[float, ...]) -> str:
     return f"{name} @{latency_ms:g}ms" if len(latencies) > 1 else name
 
 
+def planned_workers(run: EvalRun) -> int:
+    """The worker count of `run` from its flags alone (worker_count of its policies and episodes), so that its pool
+    can start before any checkpoint is read."""
+    n_seeds, commands = selection(run.full, run.seeds or None, run.commands or None)
+    maps = 1 if run.terrain_file else len(run.terrains) * len(run.levels)
+    return worker_count(run.workers, len(set(run.policy)) * len(run.latency_ms), n_seeds * len(commands) * maps)
+
+
 def evaluate(
-    run: EvalRun, cfg: EnvConfig, factories: dict[str, PolicyFactory], table: bool = True
+    run: EvalRun,
+    cfg: EnvConfig,
+    factories: dict[str, PolicyFactory],
+    table: bool = True,
+    *,
+    pool: Any = None,
+    workers: int = 0,
 ) -> tuple[list[dict[str, Any]], dict[str, str], list[dict[str, Any]]]:
     """Evaluate every named policy on the same episodes and write the reports; print the table of rows unless
     `table` is False. Returns the rows (policy x terrain x level), the report paths and one total per policy
-    (for report.print_summary)."""
+    (for report.print_summary). With `workers` the episodes run on `pool`, a worker_pool of that many processes
+    the caller started (None for one: this process); else on a pool of this run's own."""
     use_compile_cache(run.compile_cache)
     cfg, episodes = episodes_for(run, cfg)
     for ms in run.latency_ms:  # before any episode runs (a bad value is a one-line error)
@@ -125,10 +140,12 @@ def evaluate(
         for name, factory in factories.items()
         for ms in run.latency_ms
     }
-    jobs = len(policies) * -(-len(episodes) // POLICY_BATCH)
-    workers = run.workers or min(os.cpu_count() or 1, jobs)
-    with worker_pool(workers) as pool:
+    if workers:
         results = run_policies(cfg, policies, episodes, run.nominal, pool, workers=workers)
+    else:
+        workers = worker_count(run.workers, len(policies), len(episodes))
+        with worker_pool(workers) as own:
+            results = run_policies(cfg, policies, episodes, run.nominal, own, workers=workers)
     rows = [row for name, rs in results.items() for row in aggregate(name, rs)]
     if table:
         report.print_table(rows)

@@ -18,7 +18,7 @@ import contextlib
 import math
 import multiprocessing as mp
 import os
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import numpy as np
@@ -127,18 +127,24 @@ def _run_group_job(job: tuple) -> list[EpisodeResult]:
 
 
 @contextlib.contextmanager
-def worker_pool(workers: int | None) -> Iterator[Any]:
+def worker_pool(workers: int | None, warm_up: Callable[[], None] | None = None) -> Iterator[Any]:
     """`workers` processes (None or 0: one per core) kept for every run_episodes call inside the block: their
     start-up (imports, loading and compiling a policy) is paid once per run, not once per policy or group. One
-    worker is no pool: the groups run in this process."""
+    worker is no pool: the groups run in this process. `warm_up` (a module-level function) runs in each worker as
+    it starts, e.g. the policies' imports, while this process goes on (loading the checkpoints)."""
     n = workers or os.cpu_count() or 1
     if n == 1:
         yield None
         return
     os.environ.setdefault("JAX_PLATFORMS", "cpu")  # inherited by the workers (a GPU would be shared by all)
     # spawn, not fork: a forked JAX runtime can deadlock.
-    with mp.get_context("spawn").Pool(n) as pool:
+    with mp.get_context("spawn").Pool(n, initializer=warm_up) as pool:
         yield pool
+
+
+def worker_count(requested: int, policies: int, episodes: int) -> int:
+    """`requested` (--workers), else one per core but no more than the run's policy chunks."""
+    return requested or max(1, min(os.cpu_count() or 1, policies * -(-episodes // POLICY_BATCH)))
 
 
 def run_episodes(

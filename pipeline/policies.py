@@ -61,6 +61,13 @@ def _load(path: str) -> tuple[EnvConfig, observations.Layout | None, object]:
     return loaded.run.env, loaded.layout, teacher_ckpt.TeacherEvalPolicy
 
 
+def warm_up() -> None:
+    """An evaluation worker's start (evaluation.runner.worker_pool): import what stepping the twin and building the
+    policies needs (this module's own imports came with unpickling this function) before the first group arrives."""
+    import envs.twin  # noqa: F401
+    import evaluation.runner  # noqa: F401
+
+
 def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
     """(env config, {name: picklable policy factory}) for `train.py eval`: each --policy is a checkpoint
     directory (its kind read from it), an exported .onnx/.npz, a user's `module:function` factory, or `zero`.

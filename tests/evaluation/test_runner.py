@@ -133,3 +133,28 @@ def test_latency_delays_actions_and_observations() -> None:
     assert not np.allclose(runs[0][1]["proprio"][:, 6:18], runs[0][0]["proprio"][:, 6:18])  # (it did move)
     with pytest.raises(ValueError, match="whole number"):
         MujocoTwin(c, 1, latency_s=0.007)
+
+
+def test_the_pool_planned_from_the_flags_is_the_one_the_episodes_need(monkeypatch, tmp_path: pathlib.Path) -> None:
+    """train.py eval starts its workers before reading any checkpoint: planned_workers (flags alone) must give
+    the count evaluate would choose from the loaded policies and the episodes (on a machine of many cores, so
+    that the suite's size, not the core count, decides)."""
+    from evaluation import runner
+    from evaluation.run import planned_workers
+
+    monkeypatch.setattr(runner.os, "cpu_count", lambda: 64)
+    np.save(tmp_path / "map.npy", np.zeros((40, 40), np.float32))
+    cfg = envs.rough()
+    runs = [
+        EvalRun(policy=("a", "b", "c")),
+        EvalRun(policy=("a",), full=True, levels=(0, 9)),
+        EvalRun(policy=("a", "b"), commands=("lateral",), terrains=("stairs_up",), seeds=3, latency_ms=(0, 10, 20)),
+        EvalRun(policy=("a",), terrain_file=str(tmp_path / "map.npy"), seeds=4),
+        EvalRun(policy=("a", "b"), workers=1),
+        EvalRun(policy=("a", "a")),  # (one path named twice is one policy)
+    ]
+    for run in runs:
+        n_policies = len(set(run.policy)) * len(run.latency_ms)
+        want = runner.worker_count(run.workers, n_policies, len(episodes_for(run, cfg)[1]))
+        assert planned_workers(run) == want, run
+    assert planned_workers(runs[0]) == 15 and planned_workers(runs[4]) == 1
