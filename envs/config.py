@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Literal
 
 from common.errors import check, check_range
 from envs.rewards import REWARD_TERMS, RewardConfig
@@ -85,6 +86,9 @@ class RandomizationConfig:
     privileged observation; (0, 0) is no delay."""
 
 
+CurriculumRule = Literal["distance", "command"]
+
+
 @dataclass(frozen=True)
 class CurriculumConfig:
     """Per-env terrain level updates at the end of each episode (legged_gym's rule)."""
@@ -96,6 +100,14 @@ class CurriculumConfig:
     demote_fraction: float = 0.5
     """Move down after covering less than this fraction of the commanded distance (capped at
     promote_distance)."""
+    rule: CurriculumRule = "distance"
+    """`distance`: legged_gym's rule above, whatever the command, so an env told to turn in place or to walk slowly
+    sideways never moves up and the hard levels hold mostly forward walkers. `command`: every command class climbs
+    by doing what it was told: up when the episode ends without a fall having covered promote_fraction of its
+    commanded distance (capped at promote_distance; nothing for turning in place or standing), down on a fall or
+    under demote_fraction of it."""
+    promote_fraction: float = 0.8
+    """The `command` rule's share of the commanded distance that moves an env up."""
 
 
 @dataclass(frozen=True)
@@ -251,4 +263,7 @@ def validate(cfg: EnvConfig) -> EnvConfig:
         "curriculum.promote_distance",
         f"must be reachable on the map: < {0.5 * t.size:g} m, got {cfg.curriculum.promote_distance}",
     )
+    c = cfg.curriculum
+    check(c.rule in ("distance", "command"), "curriculum.rule", f"must be distance or command, got {c.rule!r}")
+    check(0 < c.promote_fraction <= 1, "curriculum.promote_fraction", f"must be in (0, 1], got {c.promote_fraction}")
     return cfg

@@ -5,6 +5,10 @@ The rule is legged_gym's (`_update_terrain_curriculum`), measured on our maps:
   down if distance < demote_fraction * min(mean commanded speed * episode length, promote_distance),
   and an env promoted past the top level restarts at a random level, so the top stays populated without
   emptying the rest. The level lives in the env state (`info["terrain_level"]`) and is reported as metrics.
+With `rule="command"` the episode is judged against its own command instead, so lateral and turning commands
+climb too (a turn in place or a slow sidestep never walks promote_distance):
+  up   if it did not fall and distance >= promote_fraction * commanded distance (capped at promote_distance),
+  down if it fell, or distance < demote_fraction * that commanded distance.
 """
 
 from __future__ import annotations
@@ -25,13 +29,19 @@ def next_level(
     distance: jax.Array,
     mean_cmd_speed: jax.Array,
     episode_s: float,
+    fell: jax.Array,
 ) -> jax.Array:
-    """The level for the next episode of one env (int32 scalar)."""
+    """The level for the next episode of one env (int32 scalar); `fell`: the episode ended in a fall."""
     if not cfg.enabled:
         return level
-    required = cfg.demote_fraction * jnp.minimum(mean_cmd_speed * episode_s, cfg.promote_distance)
-    up = distance >= cfg.promote_distance
-    down = (distance < required) & ~up
+    commanded = jnp.minimum(mean_cmd_speed * episode_s, cfg.promote_distance)
+    required = cfg.demote_fraction * commanded
+    if cfg.rule == "command":
+        up = ~fell & (distance >= cfg.promote_fraction * commanded)
+        down = fell | (distance < required)
+    else:
+        up = distance >= cfg.promote_distance
+        down = (distance < required) & ~up
     new = level + up.astype(jnp.int32) - down.astype(jnp.int32)
     restart = jax.random.randint(key, (), 0, num_levels)
     new = jnp.where(new >= num_levels, restart, new)

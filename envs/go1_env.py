@@ -338,6 +338,7 @@ class Go1Env:
             distance,
             cmd_speed_sum / steps,
             cfg.episode_s,
+            fell,
         )
         qpos0, qvel0, fresh_info, fresh_obs = self._new_episode(k_reset, info["terrain_type"], level)
         select = lambda new, old: jnp.where(done, new, old)  # noqa: E731

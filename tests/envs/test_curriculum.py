@@ -1,4 +1,4 @@
-"""The curriculum rule (legged_gym's), as a pure function and inside the env."""
+"""The curriculum rules (legged_gym's, and judged against the command), as pure functions and inside the env."""
 
 from __future__ import annotations
 
@@ -16,8 +16,11 @@ CFG = CurriculumConfig(promote_distance=3.0, demote_fraction=0.5)
 KEY = jax.random.PRNGKey(0)
 
 
-def level_after(level: int, distance: float, speed: float = 0.5, cfg: CurriculumConfig = CFG) -> int:
-    return int(curriculum.next_level(cfg, KEY, jnp.int32(level), 10, jnp.float32(distance), jnp.float32(speed), 20.0))
+def level_after(
+    level: int, distance: float, speed: float = 0.5, cfg: CurriculumConfig = CFG, fell: bool = False
+) -> int:
+    args = (jnp.int32(level), 10, jnp.float32(distance), jnp.float32(speed), 20.0, jnp.bool_(fell))
+    return int(curriculum.next_level(cfg, KEY, *args))
 
 
 def test_promotes_after_walking_far() -> None:
@@ -41,13 +44,42 @@ def test_top_level_promotion_restarts_at_a_random_level() -> None:
     levels = [
         int(
             curriculum.next_level(
-                CFG, jax.random.PRNGKey(i), jnp.int32(9), 10, jnp.float32(3.5), jnp.float32(0.5), 20.0
+                CFG, jax.random.PRNGKey(i), jnp.int32(9), 10, jnp.float32(3.5), jnp.float32(0.5), 20.0, jnp.bool_(False)
             )
         )
         for i in range(40)
     ]
     assert all(0 <= lv <= 9 for lv in levels)
     assert len(set(levels)) > 3
+
+
+def test_the_distance_rule_ignores_falls_and_never_promotes_a_turn_in_place() -> None:
+    assert level_after(4, 3.0, fell=True) == 5  # (legged_gym: the distance decides)
+    assert level_after(4, 0.0, speed=0.0) == 4  # turning in place or standing: no way up
+
+
+def test_the_command_rule_judges_each_episode_against_its_own_command() -> None:
+    cmd = dataclasses.replace(CFG, rule="command", promote_fraction=0.8)
+    # 0.5 m/s for 20 s, capped at 3 m: up from 2.4 m without a fall, down under 1.5 m or on any fall
+    assert level_after(4, 2.4, cfg=cmd) == 5
+    assert level_after(4, 2.3, cfg=cmd) == 4
+    assert level_after(4, 1.49, cfg=cmd) == 3
+    assert level_after(4, 3.5, cfg=cmd, fell=True) == 3
+    # a slow sidestep (0.1 m/s: 2 m asked) climbs from 1.6 m; a turn in place or a stand climbs by not falling
+    assert level_after(4, 1.6, speed=0.1, cfg=cmd) == 5
+    assert level_after(4, 0.1, speed=0.0, cfg=cmd) == 5
+    assert level_after(4, 0.1, speed=0.0, cfg=cmd, fell=True) == 3
+
+
+def test_an_unknown_rule_is_a_config_error() -> None:
+    from common.errors import ConfigError
+    from envs.config import EnvConfig, validate
+
+    bad = dataclasses.replace(EnvConfig(), curriculum=dataclasses.replace(CFG, rule="tracking"))
+    with pytest.raises(ConfigError, match="curriculum.rule"):
+        validate(bad)
+    with pytest.raises(ConfigError, match="curriculum.promote_fraction"):
+        validate(dataclasses.replace(EnvConfig(), curriculum=dataclasses.replace(CFG, promote_fraction=0.0)))
 
 
 def test_disabled_keeps_the_level() -> None:
