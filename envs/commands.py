@@ -19,9 +19,12 @@ class Command:
 
 
 def sample(cfg: CommandConfig, key: jax.Array) -> Command:
-    """Uniform vx, vy, yaw rate in the configured ranges; small planar commands become 'stand still'."""
+    """Uniform vx, vy, yaw rate in the configured ranges (vx = 0 with probability lateral_prob); small planar commands
+    become 'stand still'."""
     k = jax.random.split(key, 5)
     vx = jax.random.uniform(k[0], (), minval=cfg.lin_vel_x[0], maxval=cfg.lin_vel_x[1])
+    if cfg.lateral_prob > 0:  # (a key of its own, so the other draws are those of lateral_prob 0)
+        vx = jnp.where(jax.random.bernoulli(jax.random.fold_in(key, 1), cfg.lateral_prob), 0.0, vx)
     vy = jax.random.uniform(k[1], (), minval=cfg.lin_vel_y[0], maxval=cfg.lin_vel_y[1])
     wz = jax.random.uniform(k[2], (), minval=cfg.yaw_rate[0], maxval=cfg.yaw_rate[1])
     planar = jnp.stack([vx, vy])

@@ -29,6 +29,9 @@ class CommandConfig:
     heading_prob: float = 0.8
     """Probability that an episode uses a heading target (yaw rate = 0.5 * heading error, clipped) instead of
     a constant yaw rate; headings keep paths straight, so the robot crosses its terrain (legged_gym default)."""
+    lateral_prob: float = 0.0
+    """Probability that a sampled command is a pure sidestep (vx = 0; vy, yaw rate and heading as drawn): more
+    lateral walking than the uniform ranges give (where |vy| > |vx| a third of the time); 0: none."""
     zero_below: float = 0.1
     """Planar commands with a norm below this are set to zero (stand still) [m/s]."""
     resample_s: float = 10.0
@@ -236,6 +239,7 @@ def validate(cfg: EnvConfig) -> EnvConfig:
     for name in ("lin_vel_x", "lin_vel_y", "yaw_rate"):
         check_range(getattr(c, name), f"commands.{name}")
     check(0.0 <= c.heading_prob <= 1.0, "commands.heading_prob", f"must be in [0, 1], got {c.heading_prob}")
+    check(0.0 <= c.lateral_prob <= 1.0, "commands.lateral_prob", f"must be in [0, 1], got {c.lateral_prob}")
     check(c.resample_s > 0, "commands.resample_s", f"must be > 0 (e.g. 10.0), got {c.resample_s}")
     r = cfg.randomization
     for name in ("friction", "added_mass", "motor_strength", "kp_scale", "kd_scale", "push_interval_s"):

@@ -77,6 +77,9 @@ class DaggerConfig:
     commands.heading_prob); None keeps the teacher env's (0.8). Lower gives the student more constant-yaw-rate
     turning to learn from; the teacher was trained on both modes over the same ranges, so its labels stay in
     distribution."""
+    lateral_prob: float | None = None
+    """Share of the rollouts' commands that are pure sidesteps (env commands.lateral_prob); None keeps the teacher
+    env's (0). The teacher labels them in distribution: its own ranges hold every sidestep."""
     priority: float = 0.0
     """alpha of disagreement-weighted fitting: minibatch frames are drawn from D with probability proportional to
     (d_f + 0.001 mean d)^alpha, d_f = ||a_student - a_teacher||^2 of the iterate that collected frame f (its own,
@@ -243,6 +246,11 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
         "dagger.heading_prob",
         f"must be in [0, 1] (e.g. 0.5) or None (the teacher env's), got {d.heading_prob}",
     )
+    check(
+        d.lateral_prob is None or 0.0 <= d.lateral_prob <= 1.0,
+        "dagger.lateral_prob",
+        f"must be in [0, 1] (e.g. 0.3) or None (the teacher env's), got {d.lateral_prob}",
+    )
     if env is not None:
         check_aux_targets(n.aux_targets, env)
         dt = env.physics.timestep
@@ -268,12 +276,14 @@ def check_aux_targets(names: tuple[str, ...], env: EnvConfig) -> None:
 
 def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:
     """The teacher's env as DAgger rolls it out: its terrain levels set by `d.levels`, its latency by
-    `d.latency_s` and its heading share by `d.heading_prob` (nothing else differs, so the observations and the
-    teacher's labels are those of training)."""
+    `d.latency_s`, its heading and sidestep shares by `d.heading_prob` and `d.lateral_prob` (nothing else differs,
+    so the observations and the teacher's labels are those of training)."""
     if d.latency_s[1] > 0:
         env = dataclasses.replace(env, randomization=dataclasses.replace(env.randomization, latency_s=d.latency_s))
     if d.heading_prob is not None:
         env = dataclasses.replace(env, commands=dataclasses.replace(env.commands, heading_prob=d.heading_prob))
+    if d.lateral_prob is not None:
+        env = dataclasses.replace(env, commands=dataclasses.replace(env.commands, lateral_prob=d.lateral_prob))
     if d.levels == "curriculum":
         return env
     terrain = dataclasses.replace(env.terrain, max_init_level=env.terrain.num_levels - 1)

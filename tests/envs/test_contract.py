@@ -155,6 +155,7 @@ def test_invalid_config_names_the_field(bad: dict) -> None:
         ("terrain", "proportions", (1.0, 1.0)),
         ("commands", "lin_vel_x", (1.0, -1.0)),
         ("commands", "heading_prob", 1.5),
+        ("commands", "lateral_prob", -0.1),
         ("randomization", "friction", (0.0, 1.0)),
         ("randomization", "latency_s", (0.0, 0.007)),  # not whole 5 ms physics steps
         ("randomization", "latency_s", (0.0, 0.025)),  # more than one control step

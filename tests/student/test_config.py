@@ -32,6 +32,8 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
     turning = rollout_env_config(cfg, DaggerConfig(heading_prob=0.3))
     assert turning.commands == dataclasses.replace(cfg.commands, heading_prob=0.3)
     assert rollout_env_config(cfg, DaggerConfig(heading_prob=None)).commands == cfg.commands
+    sidesteps = rollout_env_config(cfg, DaggerConfig(lateral_prob=0.3))
+    assert sidesteps.commands == dataclasses.replace(cfg.commands, lateral_prob=0.3)
 
 
 @pytest.mark.parametrize(
@@ -42,6 +44,7 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
         ({"levels": "hard"}, "dagger.levels"),
         ({"latency_s": (0.02, 0.0)}, "dagger.latency_s"),
         ({"heading_prob": 1.5}, "dagger.heading_prob"),
+        ({"lateral_prob": -0.5}, "dagger.lateral_prob"),
     ],
 )
 def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
