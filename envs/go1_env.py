@@ -426,6 +426,16 @@ class Go1Env:
         t = self.cfg.terrain
         return terrain_lib.from_elevation(self._elevation(info).reshape(t.cells, t.cells), t.max_height)
 
+    def state_target(self, name: str, state: State) -> jax.Array:
+        """observations.STATE_TARGETS[name] of a batch of states, [batch, size]. `terrain_under_feet` places the feet
+        by forward kinematics of the state's qpos (a reset state's geom positions are not computed yet)."""
+        if name != "terrain_under_feet":
+            raise KeyError(f"no state target {name!r}; known: {sorted(observations.STATE_TARGETS)}")
+        kinematics = lambda info, d: mjx.kinematics(self._model(info), d).geom_xpos[self.foot_geoms]  # noqa: E731
+        feet = jax.vmap(kinematics)(state.info, state.data)  # [batch, 4, 3]
+        heights = jax.vmap(self._heights)(state.info)
+        return observations.base_above(jnp, self.cfg, heights, state.data.qpos[:, 0:3], feet[..., 0], feet[..., 1])
+
     def terrain_heights(self, state: State) -> jax.Array:
         """Terrain heights [m] of a batch of states, [batch, cells, cells] (for tests, plots and the CPU twin)."""
         return jax.vmap(self._heights)(state.info)

@@ -150,9 +150,22 @@ def height_scan(xp: Any, cfg: EnvConfig, heights: Any, pos: Any, yaw: Any) -> An
     c, s = xp.cos(yaw)[..., None], xp.sin(yaw)[..., None]
     x = pos[..., 0:1] + c * pts[:, 0] - s * pts[:, 1]
     y = pos[..., 1:2] + s * pts[:, 0] + c * pts[:, 1]
+    return base_above(xp, cfg, heights, pos, x, y)
+
+
+def base_above(xp: Any, cfg: EnvConfig, heights: Any, pos: Any, x: Any, y: Any) -> Any:
+    """Base height pos [*B, 3] above the terrain at world points (x, y) [*B, n] minus the nominal height [m],
+    clipped to [-1, 1]: the height scan's value, at any points."""
     t = cfg.terrain
     h = terrain_lib.height_at(xp, heights, x, y, t.half_extent, t.cell)
     return xp.clip(pos[..., 2:3] - h - cfg.nominal_height, -1.0, 1.0)
+
+
+# Quantities of the state that no observation holds, with their sizes: auxiliary targets a student may learn to
+# estimate from its history (Go1Env.state_target computes them).
+STATE_TARGETS: dict[str, int] = {
+    "terrain_under_feet": 4,  # base_above at each foot (FR, FL, RR, RL): the ground its legs stand on [m]
+}
 
 
 def noise_scales(cfg: EnvConfig) -> np.ndarray:

@@ -43,8 +43,9 @@ class StudentNetworkConfig:
     aux_targets: tuple[str, ...] = ()
     """Privileged observation slices the encoder also estimates beside the latent (e.g. base_lin_vel
     foot_contact: what a state estimator learns from proprioception, as in Ji et al. 2022's concurrent
-    estimator); their estimates are extra outputs of the encoder's last layer that the head does not read, so
-    they shape the encoder's features only. () trains on the latent alone."""
+    estimator), or state targets no observation holds (terrain_under_feet: the base's height above the ground
+    under each foot); their estimates are extra outputs of the encoder's last layer that the head does not read,
+    so they shape the encoder's features only. () trains on the latent alone."""
 
 
 @dataclass(frozen=True)
@@ -265,12 +266,17 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
 
 
 def check_aux_targets(names: tuple[str, ...], env: EnvConfig) -> None:
-    """Each auxiliary target must be a privileged-only slice of the env's observation layout, named once."""
+    """Each auxiliary target must be a privileged-only slice of the env's observation layout or a state target of
+    the env (observations.STATE_TARGETS), named once."""
     layout = observations.layout(env)
     proprio = {name for name, _ in layout["proprio"]}
-    allowed = [name for name, _ in layout["privileged"] if name not in proprio]
+    allowed = [name for name, _ in layout["privileged"] if name not in proprio] + list(observations.STATE_TARGETS)
     for name in names:
-        check(name in allowed, "network.aux_targets", f"{name!r} is not a privileged-only slice; one of {allowed}")
+        check(
+            name in allowed,
+            "network.aux_targets",
+            f"{name!r} is neither a privileged-only slice nor a state target; one of {allowed}",
+        )
     check(len(set(names)) == len(names), "network.aux_targets", f"names a slice twice: {list(names)}")
 
 

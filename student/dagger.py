@@ -129,11 +129,16 @@ def make_dagger(
     frames_per_iteration = n_train * d.rollout_length
     sgd_steps = max(1, int(math.ceil(d.num_epochs * frames_per_iteration / d.minibatch_size)))
     teacher_infer = teacher.policy_params
-    latent_size, aux = teacher.run.network.latent_size, networks.aux_slices(n, env.cfg)
+    latent_size, aux = teacher.run.network.latent_size, n.aux_targets
 
-    def latent_label(z: jax.Array, privileged: jax.Array) -> jax.Array:
-        """The teacher's latent, then the auxiliary targets read off the privileged observation."""
-        return jnp.concatenate([z, *(privileged[..., s] for s in aux)], axis=-1) if aux else z
+    def target(name: str, state: envs.State) -> jax.Array:
+        if name in observations.STATE_TARGETS:
+            return env.state_target(name, state)
+        return state.obs["privileged"][..., observations.slice_of(env.cfg, "privileged", name)]
+
+    def latent_label(z: jax.Array, state: envs.State) -> jax.Array:
+        """The teacher's latent, then the auxiliary targets of the state (privileged slices or state targets)."""
+        return jnp.concatenate([z, *(target(name, state) for name in aux)], axis=-1) if aux else z
 
     def fresh_rollout(key: jax.Array, num_envs: int) -> RolloutState:
         state = reset(jax.random.split(key, num_envs))
@@ -167,7 +172,7 @@ def make_dagger(
             )
             out = {
                 "action": a_teacher,
-                "latent": latent_label(z_teacher, carry.env.obs["privileged"]),
+                "latent": latent_label(z_teacher, carry.env),
                 "priority": jnp.sum(jnp.square(a_own - a_teacher), axis=-1),  # the iterate's error here
                 "episode_step": carry.episode_step,
                 "frame": frame,
@@ -271,7 +276,7 @@ def make_dagger(
         task_rollout=task_rollout,
         split=split,
         n_train=n_train,
-        label_size=latent_size + sum(s.stop - s.start for s in aux),
+        label_size=latent_size + sum(networks.aux_size(name, env.cfg) for name in aux),
     )
 
 

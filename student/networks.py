@@ -131,15 +131,18 @@ class StudentParams:
     obs_std: jax.Array  # [P]
 
 
-def aux_slices(cfg: StudentNetworkConfig, env: EnvConfig) -> list[slice]:
-    """Where each auxiliary target lies in the env's privileged observation, in cfg.aux_targets' order."""
-    return [observations.slice_of(env, "privileged", name) for name in cfg.aux_targets]
+def aux_size(name: str, env: EnvConfig) -> int:
+    """Width of one auxiliary target: a slice of the privileged observation, or a state target of the env."""
+    if name in observations.STATE_TARGETS:
+        return observations.STATE_TARGETS[name]
+    s = observations.slice_of(env, "privileged", name)
+    return s.stop - s.start
 
 
 def make_network(cfg: StudentNetworkConfig, teacher_net: NetworkConfig, action_size: int, env: EnvConfig) -> Student:
     """The student for `env` (the teacher's env config, which sizes the auxiliary targets)."""
-    aux_size = sum(s.stop - s.start for s in aux_slices(cfg, env))
-    return Student(cfg=cfg, teacher_net=teacher_net, action_size=action_size, aux_size=aux_size)
+    size = sum(aux_size(name, env) for name in cfg.aux_targets)
+    return Student(cfg=cfg, teacher_net=teacher_net, action_size=action_size, aux_size=size)
 
 
 def with_teacher_head(weights: dict, teacher: TeacherParams) -> dict:

@@ -144,3 +144,40 @@ def test_resets_draw_their_maps_from_the_bank(env: envs.Go1Env, rollout: dict) -
         np.asarray(fresh._new_map(k, jnp.int32(1), jnp.int32(7))["hfield"]),
         np.asarray(terrain.to_elevation(terrain.generate(t, k, jnp.int32(1), jnp.int32(7)), t.max_height)).ravel(),
     )
+
+
+def test_terrain_under_feet_is_the_ground_below_each_foot_from_c_mujocos_kinematics(
+    env: envs.Go1Env, rollout: dict
+) -> None:
+    """Go1Env.state_target("terrain_under_feet") (an auxiliary target for students): the base's height above the
+    terrain at each foot minus the nominal height, the feet placed from qpos alone (so also in a reset state, whose
+    geom positions MJX has not computed yet), as C MuJoCo's forward kinematics places them."""
+    from envs import observations
+
+    target = jax.jit(lambda s: env.state_target("terrain_under_feet", s))
+    d = mujoco.MjData(env.mj_model)
+    t = env.cfg.terrain
+    first = rollout["first"]
+    n = first.done.shape[0]
+    # the robots moved off the flat start platform onto their maps' terrain, and turned (yaw 0.7 rad)
+    qpos = np.array(first.data.qpos)
+    qpos[:, 0:2] += np.stack([np.linspace(0.6, 1.4, n), np.linspace(-1.2, 0.9, n)], axis=-1)
+    qpos[:, 3:7] = [np.cos(0.35), 0.0, 0.0, np.sin(0.35)]
+    moved = first.replace(data=first.data.replace(qpos=jnp.asarray(qpos)))
+    spread = []
+    for state in (first, rollout["states"][60], moved):
+        got = np.asarray(target(state))
+        spread.append(np.ptp(got))
+        assert got.shape == (state.done.shape[0], 4)
+        heights = np.asarray(env.terrain_heights(state))
+        for b in range(got.shape[0]):
+            d.qpos[:] = np.asarray(state.data.qpos[b])
+            mujoco.mj_kinematics(env.mj_model, d)
+            feet = d.geom_xpos[env.foot_geoms]
+            ground = terrain.height_at(np, heights[b], feet[:, 0], feet[:, 1], t.half_extent, t.cell)
+            want = np.clip(d.qpos[2] - ground - env.cfg.nominal_height, -1.0, 1.0)
+            np.testing.assert_allclose(got[b], want, atol=2e-5)
+    assert spread[-1] > 0.01, "the moved robots should stand over uneven ground"
+    assert observations.STATE_TARGETS["terrain_under_feet"] == 4
+    with pytest.raises(KeyError, match="no state target"):
+        env.state_target("height_of_the_moon", rollout["first"])

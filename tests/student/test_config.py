@@ -61,11 +61,12 @@ def test_invalid_student_config_names_the_field(change: dict, field: str) -> Non
         validate(off_grid, smoke_config())
 
 
-def test_auxiliary_targets_must_be_privileged_only_slices() -> None:
+def test_auxiliary_targets_must_be_privileged_only_slices_or_state_targets() -> None:
     cfg = smoke_config()
-    ok = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(aux_targets=("base_lin_vel", "foot_contact")))
+    names = ("base_lin_vel", "foot_contact", "terrain_under_feet")
+    ok = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(aux_targets=names))
     assert validate(ok, cfg) == ok
-    for names, message in ((("joint_pos",), "not a privileged-only slice"), (("foot_contact",) * 2, "twice")):
+    for names, message in ((("joint_pos",), "neither a privileged-only slice"), (("foot_contact",) * 2, "twice")):
         bad = dataclasses.replace(StudentRun(), network=StudentNetworkConfig(aux_targets=names))
         with pytest.raises(ConfigError, match=rf"network\.aux_targets.*{message}"):
             validate(bad, cfg)

@@ -107,23 +107,24 @@ def test_frozen_head_keeps_the_teachers_policy_and_trains_the_encoder(dummy_teac
 
 
 def test_auxiliary_targets_label_the_privileged_slices_beside_the_latent(dummy_teacher: pathlib.Path) -> None:
-    """network.aux_targets: each frame's latent label ends with the visited state's privileged slices, the encoder
-    estimates them after the latent, the head (the teacher's policy MLP) reads the latent alone, and fit scores
-    and trains them."""
+    """network.aux_targets: each frame's latent label ends with the visited state's privileged slices and state
+    targets, the encoder estimates them after the latent, the head (the teacher's policy MLP) reads the latent
+    alone, and fit scores and trains them."""
     run = resolved(dummy_teacher, pathlib.Path("unused"))
-    names = ("base_lin_vel", "foot_contact")
+    names = ("base_lin_vel", "foot_contact", "terrain_under_feet")
     run = dataclasses.replace(run, network=dataclasses.replace(run.network, aux_targets=names))
     teacher = teacher_ckpt.load_teacher(dummy_teacher)
     run = validate(run, teacher.run.env)
     env = envs.Go1Env(rollout_env_config(teacher.run.env, run.dagger))
     fns = dagger.make_dagger(env, teacher, run)
     z_size = teacher.run.network.latent_size
-    assert fns.label_size == z_size + 3 + 4
+    assert fns.label_size == z_size + 3 + 4 + 4
     fs, rs = jax.jit(fns.init)(jax.random.PRNGKey(0))
     _, segs, _ = jax.jit(fns.collect)(fs.params, rs, jax.random.PRNGKey(1), jnp.float32(0.0))
     privileged = np.asarray(rs.env.obs["privileged"])  # the state of each segment's first labelled step
-    want = np.concatenate([privileged[:, networks.observations.slice_of(env.cfg, "privileged", n)] for n in names], -1)
-    np.testing.assert_array_equal(np.asarray(segs.latent[:, 0, z_size:]), want)
+    slices = [privileged[:, networks.observations.slice_of(env.cfg, "privileged", n)] for n in names[:2]]
+    want = np.concatenate([*slices, np.asarray(jax.jit(lambda s: env.state_target(names[2], s))(rs.env))], -1)
+    np.testing.assert_allclose(np.asarray(segs.latent[:, 0, z_size:]), want, atol=1e-6)
     z_teacher = teacher.policy_params(teacher.params, rs.env.obs["privileged"])[1]
     np.testing.assert_allclose(np.asarray(segs.latent[:, 0, :z_size]), np.asarray(z_teacher), atol=1e-6)
     h = run.network.history_len
