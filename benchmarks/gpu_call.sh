@@ -25,6 +25,11 @@
 #                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
 #                    and metrics.csv (one file per run: a call brings back at most 8 files);
 #                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
+#   students SECS    several such DAgger runs side by side on the one card, within SECS seconds: STUDENT_JOBS holds
+#                    one "NAME FLAGS..." per ';'-separated entry (e.g. "aux --network.aux-targets foot_contact;
+#                    prio --dagger.priority 0.6"), PARALLEL=k at a time (default 2), from TEACHER (default
+#                    checkpoints/teacher), 15 iterations each, bringing back $OUT/NAME.tar per run as student mode
+#                    does (at most 6 runs: a call brings back 8 files); their wall-clocks are not solo figures
 # CACHE=1 keeps compiled programs across runs (see below). KNEES=on|off|both sets the env benchmarks'
 # physics.knee_contacts (default: the config's); BENCH_FLAGS are extra env_throughput.py flags (e.g. --timestep
 # 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are extra `train.py teacher` flags for bench/teacher/resume (e.g.
@@ -44,7 +49,7 @@ if [ -n "${CACHE:-}" ]; then
   # report timings from a run without it.
   export JAX_COMPILATION_CACHE_DIR=/tmp/jax_cache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=1
 fi
-log=$OUT/log_${NAME:-$mode}.txt
+log=${LOG_DIR:-$OUT}/log_${NAME:-$mode}.txt  # (LOG_DIR: students mode gathers its runs' logs into one file)
 host_eval() {  # host_eval OUT_DIR POLICY...: the CPU suite (EVAL's flags) on this machine's cores, into OUT_DIR
   local dir=$1; shift
   [ -n "${EVAL:-}" ] || return 0
@@ -55,7 +60,28 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | 
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
 rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
-case "$mode" in student|finetune|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
+case "$mode" in student|students|finetune|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
+if [ "$mode" = students ]; then
+  rm -rf /tmp/students_logs && mkdir -p /tmp/students_logs  # (as $run above)
+  deadline=$(( $(date +%s) + minutes ))
+  IFS=';' read -ra jobs <<< "${STUDENT_JOBS:?students mode needs STUDENT_JOBS}"
+  [ "${#jobs[@]}" -le 6 ] || { echo "STUDENT_JOBS: at most 6 runs (a call brings back 8 files)" >&2; exit 2; }
+  k=${PARALLEL:-2}
+  for job in "${jobs[@]}"; do
+    read -ra words <<< "$job"
+    [ "${#words[@]}" -gt 0 ] || continue
+    left=$(( deadline - $(date +%s) ))
+    [ "$left" -gt 30 ] || break
+    # each run is student mode in a process of its own (the wheels are installed once, above)
+    (NAME=${words[0]} STUDENT_SECONDS=$left TEACHER=${TEACHER:-checkpoints/teacher} STUDENT_FLAGS="${words[*]:1} ${STUDENT_FLAGS:-}" \
+      LOG_DIR=/tmp/students_logs WHEELS_INSTALLED=1 bash "$0" student 15 > /dev/null 2>&1) &
+    while [ "$(jobs -rp | wc -l)" -ge "$k" ]; do wait -n; done
+  done
+  wait
+  for f in /tmp/students_logs/log_*.txt; do echo "== $f"; grep -v "it/s\]\|s/it\]" "$f"; done >> "$log"
+  ls -la "$OUT" | tee -a "$log"
+  exit 0
+fi
 if [ "$mode" = distillers ]; then
   d=/tmp/distillers
   rm -rf $d && mkdir -p $d  # (as $run above)
