@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 
@@ -93,16 +94,21 @@ def student() -> dict:
     )
     run = smoke(StudentRun())
     run = StudentRun(num_envs=64, dagger=run.dagger, network=run.network)
+    prioritized = dataclasses.replace(run, dagger=dataclasses.replace(run.dagger, priority=0.6))
     out, programs = {}, {}
     for devices in (1, 4):
         mesh = sharding.make_mesh(devices) if devices > 1 else None
-        fns = make_dagger(env, teacher, run, lambda tree, n, mesh=mesh: sharding.constrain(mesh, tree, n))
+        constrain = lambda tree, n, mesh=mesh: sharding.constrain(mesh, tree, n)  # noqa: E731
+        fns = make_dagger(env, teacher, run, constrain)
         programs[devices] = progs = make_programs(fns, run, env, mesh)
         fs, rs = progs.init(jax.random.PRNGKey(5))
         data, hold = progs.new_buffers()
         rs, segments, _ = progs.collect(fs.params, rs, jax.random.PRNGKey(6), np.float32(0.5))
         train, held = progs.split(segments)
         data = progs.add(data, train, jax.random.PRNGKey(7))
+        # the same fit drawing its frames by the students' disagreement (dagger.priority)
+        by_priority = make_programs(make_dagger(env, teacher, prioritized, constrain), prioritized, env, mesh)
+        out[f"prioritized_{devices}"] = jax.device_get(by_priority.fit(fs, data, jax.random.PRNGKey(8))[0].params)
         fs, metrics = progs.fit(fs, data, jax.random.PRNGKey(8))
         out[devices] = jax.device_get((fs.params, rs.history, data.data.frames, float(metrics["loss/train"])))
         if devices == 4:
@@ -120,6 +126,8 @@ def student() -> dict:
         "history_diff": _max_diff(out[1][1], out[4][1])[0],
         "frames_diff": _max_diff(out[1][2], out[4][2])[0],
         "resumed_diff": out["resumed_diff"],
+        "prioritized_diff": _max_diff(out["prioritized_1"], out["prioritized_4"])[0],
+        "prioritized_moved": _max_diff(out["prioritized_1"], out[1][0])[0],
         "shards": out["shards"],
         "split": out["split"],
         "loss": [out[1][3], out[4][3]],

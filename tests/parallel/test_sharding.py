@@ -50,3 +50,5 @@ def test_a_dagger_iteration_is_the_same_on_1_and_4_devices(four_devices) -> None
     assert r["history_diff"] == 0.0 and r["frames_diff"] == 0.0  # the same rollouts, the same aggregated frames
     assert r["params_diff"] < TOLERANCE, r
     assert r["resumed_diff"] < TOLERANCE, r
+    assert r["prioritized_diff"] < TOLERANCE, r  # prioritized draws: the same fit on 1 and 4 devices
+    assert r["prioritized_moved"] > TOLERANCE, r  # (and not the uniform one)
