@@ -15,6 +15,7 @@ from typing import Any
 import flax.serialization
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import envs
 from common import checkpoint as io
@@ -102,6 +103,16 @@ def check_config(cfg: StudentRun, saved: StudentRun, run_dir: pathlib.Path) -> N
         )
 
 
+def with_priorities(saved: dict[str, Any]) -> dict[str, Any]:
+    """A saved state whose buffers predate the frames' disagreement field (student.buffer.Segments.priority) gets
+    zeros there, so such a run resumes: a uniform fit never reads it (dagger.priority did not exist then)."""
+    buffers = [saved[k]["data"] for k in ("buffer", "holdout") if k in saved]
+    buffers += [r["data"] for r in saved.get("regret", {}).values()]
+    for data in buffers:
+        data.setdefault("priority", np.zeros(np.shape(data["episode_step"]), np.float32))
+    return saved
+
+
 def load(cfg: StudentRun, run_dir: pathlib.Path, env: envs.Go1Env, fresh: Resumed) -> Resumed:
     """The state saved in run_dir, read against the shapes of a fresh run's state (`fresh`)."""
     meta_path = run_dir / "resume.json"
@@ -113,7 +124,7 @@ def load(cfg: StudentRun, run_dir: pathlib.Path, env: envs.Go1Env, fresh: Resume
     template = _payload(
         fresh.fit, fresh.rollout, fresh.data, fresh.holdout, jax.random.PRNGKey(0), env, meta["buffer_saved"]
     )
-    saved = flax.serialization.msgpack_restore((run_dir / meta["file"]).read_bytes())
+    saved = with_priorities(flax.serialization.msgpack_restore((run_dir / meta["file"]).read_bytes()))
     # The regret sets are a list of buffers of one shape each; rebuild them from their state dicts.
     regret = [
         buffer_lib.Buffer(

@@ -24,3 +24,23 @@ def test_resume_may_extend_a_run_except_under_the_linear_schedule(
             resume.check_config(cfg(5), cfg(3), tmp_path)
     with pytest.raises(SystemExit, match="dagger.learning_rate differ"):  # never what an iteration computes
         resume.check_config(StudentRun(dagger=DaggerConfig(learning_rate=1e-3)), StudentRun(), tmp_path)
+
+
+def test_a_state_saved_before_the_disagreement_field_still_restores() -> None:
+    """Buffers saved without Segments.priority (older runs) restore with zeros there, as the uniform fit they
+    ran needs no priorities."""
+    import flax.serialization
+    import numpy as np
+
+    from student import buffer
+    from student.resume import with_priorities
+
+    buf = buffer.empty(3, 2, 4, 5, 2, 1)
+    saved = {k: flax.serialization.to_state_dict(buf) for k in ("buffer", "holdout")}
+    saved["regret"] = {"0": flax.serialization.to_state_dict(buf)}
+    for d in (saved["buffer"], saved["holdout"], saved["regret"]["0"]):
+        del d["data"]["priority"]
+    restored = with_priorities(saved)
+    for d in (restored["buffer"], restored["holdout"], restored["regret"]["0"]):
+        back = flax.serialization.from_state_dict(buf, d)
+        np.testing.assert_array_equal(np.asarray(back.data.priority), np.zeros((3, 4), np.float32))
