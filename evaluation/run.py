@@ -111,9 +111,13 @@ def label(name: str, latency_ms: float, latencies: tuple[float, ...]) -> str:
 def planned_workers(run: EvalRun) -> int:
     """The worker count of `run` from its flags alone (worker_count of its policies and episodes), so that its pool
     can start before any checkpoint is read."""
-    n_seeds, commands = selection(run.full, run.seeds or None, run.commands or None)
-    maps = 1 if run.terrain_file else len(run.terrains) * len(run.levels)
-    return worker_count(run.workers, len(set(run.policy)) * len(run.latency_ms), n_seeds * len(commands) * maps)
+    seeds, commands = run.seeds or None, run.commands or None
+    if run.terrain_file:  # (episodes_for's episodes on a user's map: each command class x seed)
+        n_seeds, classes = selection(run.full, seeds, commands)
+        episodes = n_seeds * len(classes)
+    else:
+        episodes = len(suite(run.full, run.levels, seeds, commands, run.terrains, run.split))
+    return worker_count(run.workers, len(set(run.policy)) * len(run.latency_ms), episodes)
 
 
 def evaluate(
