@@ -277,7 +277,7 @@ def check_aux_targets(names: tuple[str, ...], env: EnvConfig) -> None:
             "network.aux_targets",
             f"{name!r} is neither a privileged-only slice nor a state target; one of {allowed}",
         )
-    check(len(set(names)) == len(names), "network.aux_targets", f"names a slice twice: {list(names)}")
+    check(len(set(names)) == len(names), "network.aux_targets", f"names a target twice: {list(names)}")
 
 
 def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:

@@ -4,7 +4,7 @@
     for i = 1..N:
         roll out, per env and step, the teacher's action with probability beta_i, else the student's   COLLECT
         label every visited state with the teacher's action and latent (from obs["privileged"])       (same scan)
-            (and with the auxiliary targets, slices of obs["privileged"], where network.aux_targets names any)
+            (and with network.aux_targets: slices of obs["privileged"] or the env's state targets)
         l_i(pi_i) on D_i before fitting (the on-policy loss)                                           SCORE
         D <- D U D_i (device-resident frames; reservoir beyond capacity)                               AGGREGATE
         pi_{i+1} <- fit on all of D: ||a_s - a_t||^2 + lambda ||z_hat - z||^2 (+ eta ||theta - theta_i||^2)  FIT
