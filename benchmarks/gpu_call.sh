@@ -56,6 +56,22 @@ host_eval() {  # host_eval OUT_DIR POLICY...: the CPU suite (EVAL's flags) on th
   JAX_PLATFORMS=cpu timeout ${EVAL_SECONDS:-240} python3 train.py eval --policy "$@" --workers $(( $(nproc) - 1 )) \
     --out-dir "$dir" $EVAL 2>&1 | grep -E "success|error|Error" | tee -a "$log"
 }
+run_jobs() {  # run_jobs LAUNCH K DEADLINE JOB...: `LAUNCH INDEX SECONDS_LEFT WORDS...` for each non-empty JOB (its
+  # words), K at a time in the background, none started with 30 s or less to DEADLINE; returns when all have ended
+  local launch=$1 k=$2 deadline=$3 i=0 job left
+  local -a words
+  shift 3
+  for job in "$@"; do
+    read -ra words <<< "$job"
+    [ "${#words[@]}" -gt 0 ] || continue
+    left=$(( deadline - $(date +%s) ))
+    [ "$left" -gt 30 ] || break
+    i=$((i + 1))
+    "$launch" "$i" "$left" "${words[@]}" &
+    while [ "$(jobs -rp | wc -l)" -ge "$k" ]; do wait -n; done
+  done
+  wait
+}
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run
@@ -66,18 +82,14 @@ if [ "$mode" = students ]; then
   deadline=$(( $(date +%s) + minutes ))
   IFS=';' read -ra jobs <<< "${STUDENT_JOBS:?students mode needs STUDENT_JOBS}"
   [ "${#jobs[@]}" -le 6 ] || { echo "STUDENT_JOBS: at most 6 runs (a call brings back 8 files)" >&2; exit 2; }
-  k=${PARALLEL:-2}
-  for job in "${jobs[@]}"; do
-    read -ra words <<< "$job"
-    [ "${#words[@]}" -gt 0 ] || continue
-    left=$(( deadline - $(date +%s) ))
-    [ "$left" -gt 30 ] || break
-    # each run is student mode in a process of its own (the wheels are installed once, above)
-    (NAME=${words[0]} STUDENT_SECONDS=$left TEACHER=${TEACHER:-checkpoints/teacher} STUDENT_FLAGS="${words[*]:1} ${STUDENT_FLAGS:-}" \
-      LOG_DIR=/tmp/students_logs WHEELS_INSTALLED=1 bash "$0" student 15 > /dev/null 2>&1) &
-    while [ "$(jobs -rp | wc -l)" -ge "$k" ]; do wait -n; done
-  done
-  wait
+  student_job() {  # student_job INDEX SECONDS_LEFT NAME FLAGS...: student mode in a process of its own (the wheels
+    # are installed once, above)
+    local left=$2 name=$3
+    shift 3
+    NAME=$name STUDENT_SECONDS=$left TEACHER=${TEACHER:-checkpoints/teacher} STUDENT_FLAGS="$* ${STUDENT_FLAGS:-}" \
+      LOG_DIR=/tmp/students_logs WHEELS_INSTALLED=1 bash "$0" student 15 > /dev/null 2>&1
+  }
+  run_jobs student_job "${PARALLEL:-2}" "$deadline" "${jobs[@]}"
   for f in /tmp/students_logs/log_*.txt; do echo "== $f"; grep -v "it/s\]\|s/it\]" "$f"; done >> "$log"
   ls -la "$OUT" | tee -a "$log"
   exit 0
@@ -96,19 +108,14 @@ if [ "$mode" = distillers ]; then
   # PARALLEL=k runs k jobs at a time on the one card (each in its own directory, merged below): for seeds whose
   # scores are what is wanted; their rows record "concurrent": k and their wall-clock is not the system's own.
   k=${PARALLEL:-1}
-  i=0
-  for job in "${jobs[@]}"; do  # one process each: a failing peer stops only its row
-    read -ra words <<< "$job"
-    [ "${#words[@]}" -gt 0 ] || continue
-    left=$(( deadline - $(date +%s) ))
-    [ "$left" -gt 30 ] || break
-    i=$((i + 1))
-    (timeout "$left" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d/j$i \
-      --concurrent "$k" --systems "${words[@]}" 2>&1 | tr '\r' '\n' \
-      | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' > $d/log_j$i.txt) &
-    while [ "$(jobs -rp | wc -l)" -ge "$k" ]; do wait -n; done
-  done
-  wait
+  distill_job() {  # distill_job INDEX SECONDS_LEFT SYSTEM FLAGS...: one process each, so a failing peer stops only its row
+    local i=$1 left=$2
+    shift 2
+    timeout "$left" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d/j$i \
+      --concurrent "$k" --systems "$@" 2>&1 | tr '\r' '\n' \
+      | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' > $d/log_j$i.txt
+  }
+  run_jobs distill_job "$k" "$deadline" "${jobs[@]}"
   cat $d/log_j*.txt 2>/dev/null | tee -a "$log"
   # one distillers.json and the students beside it, as from one sequential run
   python3 -c "import json, pathlib, sys; d = pathlib.Path(sys.argv[1]); rows = {}
