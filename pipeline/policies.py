@@ -68,6 +68,13 @@ def warm_up() -> None:
     import evaluation.runner  # noqa: F401
 
 
+def _report_name(path: str, paths: tuple[str, ...]) -> str:
+    """A policy's name in the reports: its directory's name, or the path as given where two policies share that
+    name (`a/best` and `b/best`), so that no row hides which run it came from."""
+    base = pathlib.Path(path).name or path
+    return base if sum((pathlib.Path(p).name or p) == base for p in dict.fromkeys(paths)) == 1 else path
+
+
 def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
     """(env config, {name: picklable policy factory}) for `train.py eval`: each --policy is a checkpoint
     directory (its kind read from it), an exported .onnx/.npz, a user's `module:function` factory, or `zero`.
@@ -96,8 +103,8 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
                 f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "
                 f"has {expected['privileged']}; evaluate policies of one env config together"
             )
-        name = pathlib.Path(path).name or path
-        loaded[name if name not in loaded else path] = (path, layout, policy_cls)
+        loaded[path] = (path, layout, policy_cls)
+    loaded = {_report_name(path, paths): v for path, v in loaded.items()}
     env_cfg = env_cfg or envs.rough()
     ours = contract_lib.contract(env_cfg, "privileged")
     factories = {}

@@ -126,6 +126,20 @@ def test_eval_names_what_differs_between_the_policies_env_configs(
     assert "physics.timestep" in note and str(other) in note
 
 
+def test_eval_names_policies_of_one_directory_name_by_their_paths(tmp_path: pathlib.Path) -> None:
+    """Two runs' `best/` are told apart in the reports; a unique directory name stays short."""
+    import shutil
+
+    from pipeline.policies import policy_factories
+
+    paths = []
+    for run in ("a", "b"):
+        shutil.copytree(ROOT / "checkpoints" / "teacher", tmp_path / run / "best")
+        paths.append(str(tmp_path / run / "best"))
+    _, factories = policy_factories((*paths, str(ROOT / "checkpoints" / "teacher"), "zero"))
+    assert list(factories) == [*paths, "teacher", "zero"]
+
+
 def test_help_prints_no_import_noise() -> None:
     """mujoco.mjx and brax print "Failed to import warp" at their first import without warp-lang; envs/__init__.py
     silences it (envs/_quiet_mjx.py), so no command (here --help, which imports every subcommand's config) shows it."""
