@@ -108,13 +108,15 @@ def print_table(rows: list[dict[str, Any]]) -> None:
 
 
 def print_summary(totals: list[dict[str, Any]]) -> None:
-    """One line per policy over all its episodes (stats.overall rows): success, progress, falls, and the success
-    of each command class when there are several."""
+    """One line per policy over all its episodes (stats.overall rows): success, progress, falls, what the episodes
+    that stayed up missed, and the success of each command class when there are several."""
     width = max(len(t["policy"]) for t in totals)
     for t in totals:
         commands = t.get("by_command", {})
         per_command = "  " + " ".join(f"{c} {v:.2f}" for c, v in commands.items()) if len(commands) > 1 else ""
+        missed = ", ".join(f"{part} {n}" for part, n in t.get("misses", {}).items() if n)
         print(
             f"{t['policy']:<{width}}  success {t['success_rate']:.3f} [{t['success_lo']:.2f}, {t['success_hi']:.2f}]"
-            f"  progress {t['progress_m']:.2f} m  falls {t['falls']}/{t['episodes']}{per_command}"
+            f"  progress {t['progress_m']:.2f} m  falls {t['falls']}/{t['episodes']}"
+            f"{f' (up but missed: {missed})' if missed else ''}{per_command}"
         )

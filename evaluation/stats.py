@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from envs.terrain import TERRAIN_NAMES
-from evaluation.tally import EpisodeResult
+from evaluation.tally import MISSES, EpisodeResult, misses
 
 
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -87,4 +87,16 @@ def overall(policy: str, results: Sequence[EpisodeResult]) -> dict[str, Any]:
             c: float(np.mean([r.success for r in results if r.command == c]))
             for c in dict.fromkeys(r.command for r in results)
         },
+        "misses": missed_parts(results),
     }
+
+
+def missed_parts(results: Sequence[EpisodeResult]) -> dict[str, int]:
+    """How many episodes that did not fall missed each part of their command (tally.MISSES; an episode can miss
+    several): why a policy fails where it stays up, e.g. sidestepping too slowly for the distance."""
+    missed = [
+        misses(r.progress, r.commanded, r.yaw_turned, r.yaw_commanded, r.heading_error, r.drift)
+        for r in results
+        if not r.fell
+    ]
+    return {part: sum(part in m for m in missed) for part in MISSES}

@@ -34,6 +34,23 @@ DRIFT_TOLERANCE = 0.5  # [m] while standing
 GRAVITY = 9.81
 
 
+MISSES = ("distance", "turn", "heading", "drift")  # the parts of a command an episode can fail to track
+
+
+def misses(
+    progress: float, commanded: float, turned: float, asked: float, heading_error: float, drift: float
+) -> tuple[str, ...]:
+    """The parts of MISSES an episode did not track (see the module docstring); empty when it tracked its whole
+    command. A NaN heading error (no heading held) is never a miss."""
+    missed = (
+        progress < SUCCESS_FRACTION * commanded,
+        abs(turned - asked) > YAW_TOLERANCE * abs(asked),
+        heading_error > HEADING_TOLERANCE,
+        drift > DRIFT_TOLERANCE,
+    )
+    return tuple(name for name, m in zip(MISSES, missed, strict=True) if m)
+
+
 @dataclass
 class EpisodeResult:
     """Outcome of one episode (see the module docstring for definitions)."""
@@ -127,12 +144,7 @@ class Tally:
         heading_error = acc["heading_err"] / acc["held_steps"] if acc["held_steps"] else float("nan")
         drift = float(np.linalg.norm(self.displacement[i]))
         turned, asked = acc["yaw_turned"], acc["yaw_commanded"]
-        tracked = (
-            progress >= SUCCESS_FRACTION * commanded
-            and abs(turned - asked) <= YAW_TOLERANCE * abs(asked)
-            and not heading_error > HEADING_TOLERANCE  # (NaN: no heading held)
-            and drift <= DRIFT_TOLERANCE
-        )
+        tracked = not misses(progress, commanded, turned, asked, heading_error, drift)
         return EpisodeResult(
             terrain=ep.name,
             level=ep.level,

@@ -134,3 +134,26 @@ def test_aggregate_and_reports_are_written_and_parse(tmp_path: pathlib.Path) -> 
     with open(paths["csv"]) as f:
         assert len(list(csv.DictReader(f))) == 4
     assert pathlib.Path(paths["png"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_misses_name_each_untracked_part_and_overall_counts_them_among_episodes_that_stayed_up(
+    capsys: pytest.CaptureFixture,
+) -> None:
+    from evaluation.tally import misses
+
+    assert misses(3.4, 4.35, 0.0, 0.0, 0.02, 0.0) == ("distance",)  # a sidestep at 78% of its speed
+    assert misses(3.5, 4.35, 0.0, 0.0, 0.02, 0.0) == ()
+    assert misses(0.0, 0.0, 4.0, 5.5, math.nan, 0.7) == ("turn", "drift")  # NaN heading: none held
+    assert misses(1.0, 1.0, 0.0, 0.0, 0.31, 0.0) == ("heading",)
+
+    def res(fell: bool, progress: float, turned: float) -> EpisodeResult:
+        ok = not fell and not misses(progress, 1.0, turned, 1.0, math.nan, 0.0)
+        return EpisodeResult(
+            "flat", 0, 0, "turning", "dev", fell, progress, 1.0, math.nan, turned, 1.0, 0.0, ok, 2.0, 0, 0, 1, 1
+        )
+
+    results = [res(False, 1.0, 1.0), res(False, 0.5, 0.5), res(False, 0.5, 1.0), res(True, 0.0, 0.0)]
+    total = stats.overall("p", results)
+    assert total["misses"] == {"distance": 2, "turn": 1, "heading": 0, "drift": 0} and total["falls"] == 1
+    report.print_summary([total])
+    assert "(up but missed: distance 2, turn 1)" in capsys.readouterr().out
