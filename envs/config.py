@@ -188,6 +188,15 @@ def smoke(base: EnvConfig | None = None) -> EnvConfig:
     return _shrink(dataclasses.replace(base, terrain=terrain, curriculum=curriculum), episode_s=2.0, edge_margin=0.4)
 
 
+def check_proportions(proportions: tuple[float, ...], field_name: str) -> None:
+    """Raise ConfigError unless `proportions` holds one non-negative share per terrain type, not all zero."""
+    check(
+        len(proportions) == len(TERRAIN_NAMES) and min(proportions) >= 0 and sum(proportions) > 0,
+        field_name,
+        f"need {len(TERRAIN_NAMES)} non-negative shares for {TERRAIN_NAMES}, got {proportions}",
+    )
+
+
 def validate(cfg: EnvConfig) -> EnvConfig:
     """Raise ConfigError naming the first invalid field; return cfg unchanged otherwise."""
     p, t = cfg.physics, cfg.terrain
@@ -225,11 +234,7 @@ def validate(cfg: EnvConfig) -> EnvConfig:
         "terrain.max_init_level",
         f"must be in [0, num_levels) (e.g. 4), got {t.max_init_level}",
     )
-    check(
-        len(t.proportions) == len(TERRAIN_NAMES) and min(t.proportions) >= 0 and sum(t.proportions) > 0,
-        "terrain.proportions",
-        f"need {len(TERRAIN_NAMES)} non-negative shares for {TERRAIN_NAMES}, got {t.proportions}",
-    )
+    check_proportions(t.proportions, "terrain.proportions")
     check(
         cfg.edge_margin < 0.5 * t.size - 0.5 * t.platform,
         "edge_margin",

@@ -11,7 +11,7 @@ from typing import Literal
 from common.errors import check, check_range
 from common.sharding import Distributed
 from envs import observations
-from envs.config import EnvConfig
+from envs.config import EnvConfig, check_proportions
 
 Mode = Literal["dagger", "bc"]
 Levels = Literal["uniform", "curriculum"]
@@ -81,6 +81,11 @@ class DaggerConfig:
     lateral_prob: float | None = None
     """Share of the rollouts' commands that are pure sidesteps (env commands.lateral_prob); None keeps the teacher
     env's (0). The teacher labels them in distribution: its own ranges hold every sidestep."""
+    terrain_proportions: tuple[float, ...] = ()
+    """Shares of the rollouts' envs on each terrain type (env terrain.proportions, in envs.terrain.TERRAIN_NAMES'
+    order: flat, rough, slope, rough slope, stairs up, stairs down, obstacles), e.g. more stairs and obstacles
+    where the students fall; () keeps the teacher env's. The teacher labels every type in distribution: it was
+    trained on all of them."""
     priority: float = 0.0
     """alpha of disagreement-weighted fitting: minibatch frames are drawn from D with probability proportional to
     (d_f + 0.001 mean d)^alpha, d_f = ||a_student - a_teacher||^2 of the iterate that collected frame f (its own,
@@ -247,6 +252,8 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
         "dagger.heading_prob",
         f"must be in [0, 1] (e.g. 0.5) or None (the teacher env's), got {d.heading_prob}",
     )
+    if d.terrain_proportions:
+        check_proportions(d.terrain_proportions, "dagger.terrain_proportions")
     check(
         d.lateral_prob is None or 0.0 <= d.lateral_prob <= 1.0,
         "dagger.lateral_prob",
@@ -282,14 +289,17 @@ def check_aux_targets(names: tuple[str, ...], env: EnvConfig) -> None:
 
 def rollout_env_config(env: EnvConfig, d: DaggerConfig) -> EnvConfig:
     """The teacher's env as DAgger rolls it out: its terrain levels set by `d.levels`, its latency by
-    `d.latency_s`, its heading and sidestep shares by `d.heading_prob` and `d.lateral_prob` (nothing else differs,
-    so the observations and the teacher's labels are those of training)."""
+    `d.latency_s`, its heading and sidestep shares by `d.heading_prob` and `d.lateral_prob`, its terrain types'
+    shares by `d.terrain_proportions` (nothing else differs, so the observations and the teacher's labels are those
+    of training)."""
     if d.latency_s[1] > 0:
         env = dataclasses.replace(env, randomization=dataclasses.replace(env.randomization, latency_s=d.latency_s))
     if d.heading_prob is not None:
         env = dataclasses.replace(env, commands=dataclasses.replace(env.commands, heading_prob=d.heading_prob))
     if d.lateral_prob is not None:
         env = dataclasses.replace(env, commands=dataclasses.replace(env.commands, lateral_prob=d.lateral_prob))
+    if d.terrain_proportions:
+        env = dataclasses.replace(env, terrain=dataclasses.replace(env.terrain, proportions=d.terrain_proportions))
     if d.levels == "curriculum":
         return env
     terrain = dataclasses.replace(env.terrain, max_init_level=env.terrain.num_levels - 1)

@@ -34,6 +34,9 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
     assert rollout_env_config(cfg, DaggerConfig(heading_prob=None)).commands == cfg.commands
     sidesteps = rollout_env_config(cfg, DaggerConfig(lateral_prob=0.3))
     assert sidesteps.commands == dataclasses.replace(cfg.commands, lateral_prob=0.3)
+    hard = (0.0, 0.0, 0.0, 0.0, 0.4, 0.3, 0.3)
+    stairs = rollout_env_config(cfg, DaggerConfig(terrain_proportions=hard))
+    assert stairs == dataclasses.replace(uniform, terrain=dataclasses.replace(uniform.terrain, proportions=hard))
 
 
 @pytest.mark.parametrize(
@@ -45,6 +48,8 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
         ({"latency_s": (0.02, 0.0)}, "dagger.latency_s"),
         ({"heading_prob": 1.5}, "dagger.heading_prob"),
         ({"lateral_prob": -0.5}, "dagger.lateral_prob"),
+        ({"terrain_proportions": (0.5, 0.5)}, "dagger.terrain_proportions"),
+        ({"terrain_proportions": (0, 0, 0, 0, 1, 1, -1)}, "dagger.terrain_proportions"),
     ],
 )
 def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
