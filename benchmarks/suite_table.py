@@ -1,7 +1,8 @@
 """Markdown tables from a `train.py eval` report (suite.json): success per terrain type for every policy, over
 all levels and over levels <= 7, and each policy's success and progress as a fraction of a reference policy's.
 `--misses` adds, per policy, where its unsuccessful episodes at levels <= 7 are: by terrain and command, how many
-fell and how many stayed up but fell short of the distance (with their progress / commanded distance).
+fell and what those that stayed up missed (evaluation.tally.misses: distance, with their progress / commanded
+distance; turn, heading, drift).
 
 Usage:
   python benchmarks/suite_table.py runs/eval/suite.json [--reference teacher] [--misses]
@@ -12,6 +13,8 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+
+from evaluation.tally import misses
 
 
 def pooled(rows: list[dict], key: str) -> float:
@@ -54,20 +57,29 @@ def main() -> None:
             print_misses(p, [e for e in episodes if e["level"] <= 7])
 
 
+def missed(e: dict) -> tuple[str, ...]:
+    """What episode `e` of a suite.json missed of its command (tally.misses)."""
+    return misses(e["progress"], e["commanded"], e["yaw_turned"], e["yaw_commanded"], e["heading_error"], e["drift"])
+
+
 def print_misses(policy: str, episodes: list[dict]) -> None:
-    """Unsuccessful episodes by terrain and command: falls, and short ones with their distance fractions."""
+    """Unsuccessful episodes by terrain and command: falls, and what those that stayed up missed (short ones with
+    their distance fractions)."""
     print(f"\n{policy}: unsuccessful episodes at levels <= 7\n")
-    print("| terrain | command | episodes | falls | short of the distance | their progress / commanded |")
+    print("| terrain | command | episodes | falls | up, short of the distance (progress / commanded) | up, other |")
     print("|---|---|---|---|---|---|")
     cells: dict[tuple[str, str], list[dict]] = {}
     for e in episodes:
         cells.setdefault((e["terrain"], e["command"]), []).append(e)
     for (terrain, command), eps in cells.items():
         falls = sum(e["fell"] for e in eps)
-        short = sorted(e["progress"] / e["commanded"] for e in eps if not e["success"] and not e["fell"])
-        if falls or short:
-            fractions = ", ".join(f"{f:.2f}" for f in short) or "-"
-            print(f"| {terrain} | {command} | {len(eps)} | {falls} | {len(short)} | {fractions} |")
+        up = [(e, missed(e)) for e in eps if not e["success"] and not e["fell"]]
+        short = sorted(e["progress"] / e["commanded"] for e, m in up if "distance" in m)
+        other = [part for _, m in up for part in m if part != "distance"]
+        if falls or up:
+            fractions = f"{len(short)} ({', '.join(f'{f:.2f}' for f in short)})" if short else "0"
+            others = ", ".join(f"{part} {other.count(part)}" for part in dict.fromkeys(other)) or "-"
+            print(f"| {terrain} | {command} | {len(eps)} | {falls} | {fractions} | {others} |")
 
 
 if __name__ == "__main__":

@@ -157,3 +157,22 @@ def test_misses_name_each_untracked_part_and_overall_counts_them_among_episodes_
     assert total["misses"] == {"distance": 2, "turn": 1, "heading": 0, "drift": 0} and total["falls"] == 1
     report.print_summary([total])
     assert "(up but missed: distance 2, turn 1)" in capsys.readouterr().out
+
+
+def test_suite_table_names_what_up_episodes_missed(capsys: pytest.CaptureFixture) -> None:
+    """benchmarks/suite_table.py --misses: a standing drift is its own miss, not a short distance (its commanded
+    distance is zero)."""
+    import sys
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "benchmarks"))
+    import suite_table
+
+    def ep(command: str, progress: float, commanded: float, drift: float, fell: bool = False) -> dict:
+        keys = ("terrain", "command", "fell", "progress", "commanded", "yaw_turned", "yaw_commanded")
+        values = ("flat", command, fell, progress, commanded, 0.0, 0.0)
+        return {**dict(zip(keys, values)), "heading_error": math.nan, "drift": drift, "success": False}
+
+    episodes = [ep("stand", 0.0, 0.0, 0.7), ep("lateral", 3.4, 4.4, 0.0), ep("lateral", 0.0, 4.0, 0.0, fell=True)]
+    suite_table.print_misses("p", episodes)
+    out = capsys.readouterr().out
+    assert "| flat | stand | 1 | 0 | 0 | drift 1 |" in out and "| flat | lateral | 2 | 1 | 1 (0.77) | - |" in out
