@@ -150,7 +150,7 @@ if [ "$mode" = finetune ]; then
     | grep -v "Failed to import" | awk '!/update\/s|s\/update/ || NR % 10 == 0' | tee -a "$log"
   echo "process wall-clock: $(python3 -c "print(round($(date +%s.%N) - $t_start, 1))") s" | tee -a "$log"
   [ -d "$frun/best" ] && host_eval "$frun/eval" "$frun/best" "${STUDENT:-checkpoints/student}"
-  (cd "$frun" && tar cf "$OUT/${NAME:-finetune}.tar" $(ls -d best final summary.json rows.json metrics.csv teacher_task.json LATEST $(cat LATEST 2>/dev/null) eval/suite.json 2>/dev/null))
+  (cd "$frun" && tar cf "$OUT/${NAME:-finetune}.tar" --exclude=resume.msgpack $(ls -d best final summary.json rows.json metrics.csv teacher_task.json LATEST $(cat LATEST 2>/dev/null) eval/suite.json 2>/dev/null))
   tar tvf "$OUT/${NAME:-finetune}.tar" | tee -a "$log"
   exit 0
 fi
