@@ -13,8 +13,11 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import sys
 
-from evaluation.tally import misses
+sys.path[:0] = [str(pathlib.Path(__file__).parents[1])]  # the repo root (no install needed)
+
+from evaluation.tally import misses  # noqa: E402
 
 
 def pooled(rows: list[dict], key: str) -> float:
