@@ -176,3 +176,28 @@ def test_suite_table_names_what_up_episodes_missed(capsys: pytest.CaptureFixture
     suite_table.print_misses("p", episodes)
     out = capsys.readouterr().out
     assert "| flat | stand | 1 | 0 | 0 | drift 1 |" in out and "| flat | lateral | 2 | 1 | 1 (0.77) | - |" in out
+
+
+def test_scan_reach_keeps_the_near_scan_and_levels_the_rest() -> None:
+    """benchmarks/scan_reach.py: the scan points within the reach read as they are, the others the near points'
+    mean; reach 0 reads flat ground; the rest of the privileged observation is untouched."""
+    import sys
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2] / "benchmarks"))
+    import scan_reach
+
+    from envs.observations import scan_points, slice_of
+
+    c = cfg()
+    scan = slice_of(c, "privileged", "height_scan")
+    privileged = np.random.default_rng(0).normal(size=(3, scan.stop + 5)).astype(np.float32)
+    near, far = scan_reach.scan_columns(c, 0.3)
+    ahead = np.abs(scan_points(c)[:, 0])
+    assert len(near) == (ahead <= 0.3).sum() > 0 and len(near) + len(far) == scan.stop - scan.start
+    cut = scan_reach.cut_scan(privileged, near, far)
+    outside = np.r_[0 : scan.start, scan.stop : privileged.shape[1]]
+    np.testing.assert_array_equal(cut[:, near], privileged[:, near])
+    np.testing.assert_array_equal(cut[:, outside], privileged[:, outside])
+    np.testing.assert_allclose(cut[:, far], np.repeat(privileged[:, near].mean(1, keepdims=True), len(far), 1))
+    blind = scan_reach.cut_scan(privileged, *scan_reach.scan_columns(c, 0.0))
+    assert not blind[:, scan].any() and (blind[:, outside] == privileged[:, outside]).all()
