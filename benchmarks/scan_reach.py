@@ -4,8 +4,8 @@ scan cut to a reach, beside the unchanged teacher and the student, on the same e
 A teacher "with reach r" sees the scan points within r metres of its base along the heading (|x| <= r, every
 column across it) as they are; every point further ahead or behind reads the mean of those near points, as if the
 ground went on at the level under the robot (reach 0: every point reads 0, flat ground at the nominal height). The
-rest of the privileged observation is untouched. The teacher was not trained so, so its success with a short reach
-is a floor on what a teacher of that reach could do; if the student scores about what the teacher does with the
+rest of the privileged observation is untouched. The teacher was not trained that way, so its success with a short
+reach is a floor on what a teacher of that reach could do; if the student scores about what the teacher does with the
 reach of its own legs, what it lacks is the view ahead, which no proprioceptive history gives.
 
 Usage: python benchmarks/scan_reach.py [--teacher checkpoints/teacher] [--student checkpoints/student]
@@ -83,7 +83,10 @@ def main() -> None:
     factories["student"] = student
     run = EvalRun(full=True, terrains=tuple(args.terrains), levels=tuple(args.levels), split=args.split,
                   out_dir=args.out_dir)  # fmt: skip
-    _, paths, totals = evaluate(run, cfg, factories, table=False)
+    try:
+        _, paths, totals = evaluate(run, cfg, factories, table=False)
+    except ValueError as e:  # (a bad --levels or --terrains value: the suite's own message)
+        raise SystemExit(f"scan_reach: {e}") from None
     report.print_summary(totals)
     print(f"suite.json: {paths['json']}")
 
