@@ -88,7 +88,8 @@ class TeacherRun:
     init_from: str = ""
     """Start from this teacher checkpoint's weights and observation statistics instead of random ones
     (fine-tuning, e.g. on another command mix or with latency); the optimizer, envs and step count start
-    fresh. Its network and observation layout must match this run's."""
+    fresh. Its network must match this run's, and its observation layout too, except that this run's height scan
+    may sample a subset of its points (e.g. --env.height-scan-x -0.3 0.3 7 from the default -0.8 0.8 17)."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many updates (and at the end)."""
     log_every: int = 5

@@ -20,7 +20,7 @@ from common import configio, sharding
 from common.errors import CheckpointError
 from common.metrics import MetricsLog
 from envs import curriculum, observations
-from teacher import checkpoint, networks
+from teacher import checkpoint, networks, transfer
 from teacher.config import TeacherRun, smoke, validate
 from teacher.ppo import TrainState, make_train
 
@@ -38,7 +38,8 @@ def resolve(run: TeacherRun) -> TeacherRun:
 
 
 def initial_params(cfg: TeacherRun) -> networks.TeacherParams:
-    """The params of the checkpoint `cfg.init_from`, checked against this run's network and layout."""
+    """The params of the checkpoint `cfg.init_from`, checked against this run's network and layout; a checkpoint
+    whose height scan has more points than this run's is cut to them (teacher/transfer.py)."""
     src = pathlib.Path(cfg.init_from)
     try:
         saved, layout = checkpoint.read_config(src)
@@ -47,12 +48,14 @@ def initial_params(cfg: TeacherRun) -> networks.TeacherParams:
                 f"{src} has network {', '.join(configio.differences(saved.network, cfg.network))} unlike this run's "
                 "(pass the same --network flags it was trained with)"
             )
-        if layout != observations.layout_record(cfg.env):
-            raise CheckpointError(
-                f"{src} observes {layout['privileged']}, this run's env {observations.layout(cfg.env)['privileged']}"
-                " (the env's observation settings must match the checkpoint's)"
-            )
-        return jax.device_put(checkpoint.read_params(src, cfg))
+        if layout == observations.layout_record(cfg.env):
+            return jax.device_put(checkpoint.read_params(src, cfg))
+        try:
+            columns = transfer.subset_columns(saved.env, cfg.env)
+        except CheckpointError as e:
+            raise CheckpointError(f"{src} {e}") from None
+        params = checkpoint.read_params(src, saved)
+        return jax.device_put(transfer.select_columns(params, columns, observations.sizes(cfg.env)["proprio"]))
     except CheckpointError as e:
         raise SystemExit(f"teacher: --init-from: {e}") from None
 

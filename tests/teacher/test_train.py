@@ -223,8 +223,47 @@ def test_init_from_takes_a_checkpoints_params_and_names_a_mismatch(dummy_teacher
     wider = dataclasses.replace(run, network=dataclasses.replace(run.network, latent_size=16))
     with pytest.raises(SystemExit, match=r"--init-from: .*network latent_size"):
         initial_params(wider)
-    no_scan = dataclasses.replace(run, env=dataclasses.replace(run.env, height_scan_y=(-0.5, 0.5, 5)))
-    with pytest.raises(SystemExit, match="--init-from: .*observes"):
-        initial_params(no_scan)
+    off_grid = dataclasses.replace(run, env=dataclasses.replace(run.env, height_scan_y=(-0.5, 0.5, 5)))
+    with pytest.raises(SystemExit, match=r"--init-from: .*points not on it"):
+        initial_params(off_grid)
+    wider_scan = dataclasses.replace(run, env=dataclasses.replace(run.env, height_scan_x=(-1.0, 1.0, 21)))
+    with pytest.raises(SystemExit, match=r"--init-from: .*points not on it .*--env.height-scan-x"):
+        initial_params(wider_scan)
     with pytest.raises(SystemExit, match="--init-from: "):
         initial_params(dataclasses.replace(run, init_from=str(dummy_teacher.parent / "missing")))
+
+
+def test_init_from_a_wider_scan_cuts_the_teacher_to_the_points_it_keeps(dummy_teacher: pathlib.Path) -> None:
+    """`--init-from` with a height scan of a subset of the checkpoint's points (teacher/transfer.py): the cut
+    teacher gives the actions and values the full one gives with every dropped point at its running mean."""
+    from envs import observations
+    from teacher import transfer
+    from teacher.train import initial_params
+
+    saved, _ = checkpoint.read_config(dummy_teacher)
+    full = checkpoint.load_teacher(dummy_teacher)
+    stats = full.params.normalizer
+    rng = np.random.default_rng(0)
+    params = full.params.replace(  # (statistics of a trained teacher: neither mean 0 nor std 1)
+        normalizer=stats.replace(mean=jnp.asarray(rng.normal(size=stats.mean.shape), jnp.float32),
+                                 std=jnp.asarray(rng.uniform(0.5, 2.0, stats.std.shape), jnp.float32)))  # fmt: skip
+    short = dataclasses.replace(saved.env, height_scan_x=(-0.3, 0.3, 7))
+    columns = transfer.subset_columns(saved.env, short)
+    sizes = observations.sizes(short)
+    assert len(columns) == sizes["privileged"] == observations.sizes(saved.env)["privileged"] - (17 - 7) * 11
+    cut = transfer.select_columns(params, columns, sizes["proprio"])
+
+    obs = jnp.asarray(rng.normal(size=(8, len(columns))), jnp.float32)
+    padded = jnp.broadcast_to(params.normalizer.mean, (8, params.normalizer.mean.shape[0])).at[:, columns].set(obs)
+    net = networks.make_network(saved.network, sizes["proprio"], 12)
+    act = checkpoint.make_inference(net)
+    np.testing.assert_allclose(act(cut, obs)[0], act(params, padded)[0], atol=1e-5)
+    value = lambda p, o: net.apply(p.network, networks.normalize(p, o), method=networks.ActorCritic.value)  # noqa: E731
+    np.testing.assert_allclose(value(cut, obs), value(params, padded), atol=1e-5)
+
+    run = dataclasses.replace(saved, env=short, init_from=str(dummy_teacher))
+    loaded = initial_params(run)
+    assert loaded.normalizer.mean.shape == (sizes["privileged"],)
+    np.testing.assert_array_equal(loaded.normalizer.mean, full.params.normalizer.mean[columns])
+    kernel = loaded.network["params"]["encoder"]["Dense_0"]["kernel"]
+    assert kernel.shape[0] == sizes["privileged"] - sizes["proprio"]
