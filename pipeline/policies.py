@@ -42,8 +42,9 @@ def is_factory(path: str) -> bool:
 
 
 def _load(path: str) -> tuple[EnvConfig, observations.Layout | None, object]:
-    """(env config, observation layout or None for a contract policy, policy class) of one --policy; the
-    policy's files are read now, so a bad one is an error here, not in a worker."""
+    """(env config, the layout of the observation groups it reads or None for a contract policy, policy class) of
+    one --policy; the policy's files are read now, so a bad one is an error here, not in a worker. A student
+    reads only the proprioception: its teacher's privileged layout does not bind the evaluation env."""
     if is_factory(path):
         return contract_env(exported.load_factory(path)[0], path), None, exported.FactoryPolicy
     if pathlib.Path(path).suffix in (".onnx", ".npz"):
@@ -53,10 +54,10 @@ def _load(path: str) -> tuple[EnvConfig, observations.Layout | None, object]:
     if kind in peer_students.KINDS:  # a student trained by rsl_rl or brax on this env
         _, _, peer_teacher_run, layout = peer_students.read_config(path)
         peer_students.POLICIES[kind](path)  # loads its weights now
-        return peer_teacher_run.env, layout, peer_students.POLICIES[kind]
+        return peer_teacher_run.env, {"proprio": layout["proprio"]}, peer_students.POLICIES[kind]
     if kind in student_ckpt.KINDS:
         loaded = student_ckpt.load_student(path)
-        return loaded.teacher_run.env, loaded.layout, student_ckpt.StudentEvalPolicy
+        return loaded.teacher_run.env, {"proprio": loaded.layout["proprio"]}, student_ckpt.StudentEvalPolicy
     loaded = teacher_ckpt.load_teacher(path)
     return loaded.run.env, loaded.layout, teacher_ckpt.TeacherEvalPolicy
 
@@ -78,7 +79,8 @@ def _report_name(path: str, paths: tuple[str, ...]) -> str:
 def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
     """(env config, {name: picklable policy factory}) for `train.py eval`: each --policy is a checkpoint
     directory (its kind read from it), an exported .onnx/.npz, a user's `module:function` factory, or `zero`.
-    Checkpoints must share the evaluation env's observation layout; contract policies are adapted to it."""
+    Checkpoints must share the evaluation env's layout of the observations they read (a student: the
+    proprioception); contract policies are adapted to it."""
     if not paths:
         raise SystemExit("eval: give at least one --policy (a checkpoint directory, or `zero` for standing still)")
     env_cfg, loaded = None, {}
@@ -98,10 +100,11 @@ def policy_factories(paths: tuple[str, ...]) -> tuple[object, dict]:
                 f"{', '.join(differ)} (evaluate it alone to see it in its own)"
             )
         expected = observations.layout_record(env_cfg)
-        if layout is not None and layout != expected:
+        group = next((g for g in layout or {} if layout[g] != expected[g]), None)
+        if group is not None:
             raise SystemExit(
-                f"eval: {path} was trained on observation layout {layout['privileged']}, but the evaluation env "
-                f"has {expected['privileged']}; evaluate policies of one env config together"
+                f"eval: {path} was trained on {group} observation layout {layout[group]}, but the evaluation env "
+                f"has {expected[group]}; evaluate policies of one env config together"
             )
         loaded[path] = (path, layout, policy_cls)
     loaded = {_report_name(path, paths): v for path, v in loaded.items()}

@@ -126,6 +126,36 @@ def test_eval_names_what_differs_between_the_policies_env_configs(
     assert "physics.timestep" in note and str(other) in note
 
 
+def test_eval_checks_each_policy_on_the_observations_it_reads(tmp_path: pathlib.Path) -> None:
+    """A teacher with another height scan is refused in the evaluation env (it reads the privileged observation);
+    a student of such a teacher is not (it reads only the proprioception, whose layout is the same)."""
+    import dataclasses
+    import json
+    import shutil
+
+    from envs import observations
+    from pipeline.policies import policy_factories
+    from teacher import checkpoint, transfer
+
+    near = tmp_path / "near"
+    saved, _ = checkpoint.read_config(ROOT / "checkpoints" / "teacher")
+    run = dataclasses.replace(saved, env=dataclasses.replace(saved.env, height_scan_x=(-0.3, 0.3, 7)))
+    columns = transfer.subset_columns(saved.env, run.env)
+    params = checkpoint.load_teacher(ROOT / "checkpoints" / "teacher").params
+    proprio = observations.sizes(run.env)["proprio"]
+    checkpoint.save(near / "teacher", run, transfer.select_columns(params, columns, proprio), {"env_steps": 0})
+    shutil.copytree(ROOT / "checkpoints" / "student", near / "student")  # (as if distilled from that teacher)
+    config = json.loads((near / "student" / "config.json").read_text())
+    config["teacher_run"]["env"]["height_scan_x"] = [-0.3, 0.3, 7]
+    (near / "student" / "config.json").write_text(json.dumps(config))
+    (near / "student" / "obs_layout.json").write_bytes(observations.layout_json(run.env))
+    _, factories = policy_factories((str(ROOT / "checkpoints" / "teacher"), str(near / "student")))
+    assert len(factories) == 2
+    refused = r"near/teacher was trained on privileged observation layout .*height_scan', 77"
+    with pytest.raises(SystemExit, match=refused):
+        policy_factories((str(ROOT / "checkpoints" / "teacher"), str(near / "teacher")))
+
+
 def test_eval_names_policies_of_one_directory_name_by_their_paths(tmp_path: pathlib.Path) -> None:
     """Two runs' `best/` are told apart in the reports; a unique directory name stays short."""
     import shutil
