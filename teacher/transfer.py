@@ -32,16 +32,16 @@ def subset_columns(src: EnvConfig, dst: EnvConfig) -> np.ndarray:
             f"observes {[n for n, _ in src_slices]}, this run's env {[n for n, _ in dst_slices]}: only the height "
             "scan's points may differ"
         )
-    columns, start = [], 0
-    for (name, n_src), (_, n_dst) in zip(src_slices, dst_slices):
+    columns: list[int] = []
+    for name, n_dst in dst_slices:
+        at = observations.slice_of(src, "privileged", name)
         if name == "height_scan":
             points = _matching_points(observations.scan_points(src), observations.scan_points(dst))
-            columns += [start + i for i in points]
-        elif n_src != n_dst:
-            raise CheckpointError(f"has {n_src} {name} columns, this run's env {n_dst}")
+            columns += [at.start + i for i in points]
+        elif at.stop - at.start != n_dst:
+            raise CheckpointError(f"has {at.stop - at.start} {name} columns, this run's env {n_dst}")
         else:
-            columns += range(start, start + n_src)
-        start += n_src
+            columns += range(at.start, at.stop)
     return np.asarray(columns)
 
 
