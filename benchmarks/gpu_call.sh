@@ -5,8 +5,9 @@
 #   throughput -     env, PPO and DAgger throughput benchmarks, ours vs Playground's where there is one
 #   bench  MINUTES   env throughput (ours at 8192 envs per terrain type + Playground's rough Go1, same process),
 #                    then train the teacher for MINUTES wall-clock minutes
-#   teacher MINUTES  train a new teacher for MINUTES wall-clock minutes (no benchmark first)
-#   resume MINUTES   continue the teacher run carried in .carry/run for MINUTES minutes
+#   teacher MINUTES  train a new teacher for MINUTES wall-clock minutes (no benchmark first), bringing back one file,
+#                    $OUT/teacher.tar: LATEST, the newest checkpoint (resume state included) and metrics.csv
+#   resume MINUTES   continue the teacher run carried in .carry/run (teacher.tar unpacked) for MINUTES minutes
 #   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
 #                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
@@ -34,7 +35,7 @@
 # physics.knee_contacts (default: the config's); BENCH_FLAGS are extra env_throughput.py flags (e.g. --timestep
 # 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are extra `train.py teacher` flags for bench/teacher/resume (e.g.
 # --env.physics.no-knee-contacts).
-# Everything that should come back is written or copied to $OUT: the newest checkpoint's files, metrics.csv,
+# Everything that should come back is written or copied to $OUT: teacher.tar (see teacher mode),
 # benchmark JSON and one log per mode (log_<mode or NAME>.txt).
 set -uo pipefail
 mode=$1
@@ -196,8 +197,8 @@ else
 fi
 python3 train.py teacher --run-dir $run --max-minutes "$minutes" --checkpoint-every 20 --log-every 5 $flags ${TEACHER_FLAGS:-} 2>&1 \
   | tr '\r' '\n' | grep -v "Failed to import" | awk 'NR % 20 == 0 || !/^teacher/' | tee -a "$log"
-latest=$(cat $run/LATEST)
-mkdir -p "$OUT/$latest"
-cp $run/$latest/* "$OUT/$latest/"
-cp $run/metrics.csv "$OUT/"
-ls -la "$OUT" "$OUT/$latest" | tee -a "$log"
+# One file, $OUT/teacher.tar (LATEST, the newest checkpoint with its resume state, metrics.csv): a call brings back at
+# most 8 files, and a checkpoint's five beside another mode's output went over that (its params were lost). Unpack it
+# into .carry/run to resume, or take its checkpoint folder as a TEACHER.
+(cd $run && tar cf "$OUT/teacher.tar" LATEST "$(cat LATEST)" metrics.csv)
+tar tvf "$OUT/teacher.tar" | tee -a "$log"
