@@ -53,7 +53,11 @@ def differences(a: Any, b: Any, ignore: tuple[str, ...] = ()) -> list[str]:
         out: dict[str, Any] = {}
         for k, v in d.items():
             name = f"{prefix}{k}"
-            out.update(flat(v, f"{name}.") if isinstance(v, dict) and not name.endswith("scales") else {name: v})
+            if isinstance(v, dict) and name.endswith("scales"):
+                # one value, without its zeros: a term at scale 0 is not computed, so it equals an absent one
+                out[name] = {term: s for term, s in v.items() if s != 0}
+            else:
+                out.update(flat(v, f"{name}.") if isinstance(v, dict) else {name: v})
         return out
 
     fa = {k: v for k, v in flat(to_dict(a)).items() if k.split(".")[0] not in ignore}

@@ -38,3 +38,9 @@ def shank_depth(xp: Any, cfg: EnvConfig, heights: Any, calf_pos: Any, calf_mat: 
     pts = calf_pos[..., :, None, :] + to_world(xp, calf_mat[..., :, None, :, :], local)  # [*B, 4, 3, 3]
     pts = xp.reshape(pts, (*pts.shape[:-3], -1, 3))
     return _depth(xp, cfg, heights, pts, np.tile(robot.SHANK_RADII, 4))
+
+
+def foot_clearance(xp: Any, cfg: EnvConfig, heights: Any, foot_pos: Any, foot_radius: Any) -> Any:
+    """Height of each foot sphere's bottom above the terrain under its centre [*B, 4] [m] (< 0: pressed in), given
+    the spheres' centres [*B, 4, 3] and radii [4]."""
+    return -_depth(xp, cfg, heights, foot_pos, foot_radius)

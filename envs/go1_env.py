@@ -57,6 +57,7 @@ class Go1Env:
         self.default_pose = robot.default_pose(self.mj_model)
         self.home_qpos = np.array(self.mj_model.key("home").qpos, np.float32)
         self.foot_geoms = robot.ids(self.mj_model, mujoco.mjtObj.mjOBJ_GEOM, robot.FEET)
+        self.foot_radius = self.mj_model.geom_size[self.foot_geoms, 0].astype(np.float32)
         self.calf_bodies = robot.ids(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, robot.CALVES)
         self.trunk_body = self.mj_model.body(robot.TRUNK).id
         lo, hi = self.mj_model.jnt_range[1:, 0], self.mj_model.jnt_range[1:, 1]
@@ -218,6 +219,7 @@ class Go1Env:
             "last_action": zeros12,
             "last_joint_vel": zeros12,
             "feet_air_time": zeros4,
+            "swing_peak": zeros4,
             "last_contact": jnp.zeros(4, bool),
             "push_force": jnp.zeros(3),
             "push_end": jnp.int32(0),
@@ -267,6 +269,9 @@ class Go1Env:
         contact_filt = contact | info["last_contact"]
         touchdown = (info["feet_air_time"] > 0.0) & contact_filt
         air_time = info["feet_air_time"] + cfg.ctrl_dt
+        # (geom_xpos is from the last substep's forward pass: one substep old)
+        clearance = geometry.foot_clearance(jnp, cfg, heights, data.geom_xpos[self.foot_geoms], self.foot_radius)
+        swing_peak = jnp.maximum(info["swing_peak"], clearance)
         shank = geometry.shank_depth(jnp, cfg, heights, data.xpos[self.calf_bodies], data.xmat[self.calf_bodies])
         body = geometry.body_depth(jnp, cfg, heights, qpos)
         joint_pos = qpos[7:] - jnp.asarray(self.default_pose)
@@ -295,6 +300,7 @@ class Go1Env:
             last_action=info["last_action"],
             air_time_on_touchdown=air_time * touchdown,
             touchdown=touchdown.astype(jnp.float32),
+            swing_peak_on_touchdown=swing_peak * touchdown,
             shank_collisions=jnp.sum(shank > 0.0).astype(jnp.float32),
             joint_limit_excess=jnp.maximum(self.soft_limits[0] - qpos[7:], 0.0)
             + jnp.maximum(qpos[7:] - self.soft_limits[1], 0.0),
@@ -321,6 +327,7 @@ class Go1Env:
             "last_action": action,
             "last_joint_vel": qvel[6:],
             "feet_air_time": air_time * ~contact_filt,
+            "swing_peak": swing_peak * ~contact_filt,
             "last_contact": contact,
             "push_force": push,
             "push_end": push_end,

@@ -33,6 +33,7 @@ class RewardConfig:
             "collision": -1.0,
             "dof_pos_limits": -10.0,
             "stand_still": -0.5,
+            "feet_swing_height": 0.0,
         }
     )
     """Scale of each term; a term with scale 0 is not computed. An unknown name is an error."""
@@ -44,6 +45,9 @@ class RewardConfig:
     (benchmarks/RESULTS.md)."""
     air_time_target: float = 0.5
     """feet_air_time rewards swings longer than this [s] (legged_gym)."""
+    swing_height_target: float = 0.1
+    """feet_swing_height's target for the highest clearance a foot reaches in a swing [m] (MuJoCo Playground's Go1
+    uses 0.1-0.12 as its max_foot_height)."""
     soft_joint_limit: float = 0.9
     """dof_pos_limits penalizes positions beyond this fraction of the joint range."""
     only_positive: bool = True
@@ -67,6 +71,7 @@ class StepQuantities:
     last_action: jax.Array  # [12] the previous step's action
     air_time_on_touchdown: jax.Array  # [4] swing duration of feet that touched down this step, else 0 [s]
     touchdown: jax.Array  # [4] 1 where a foot touched down this step
+    swing_peak_on_touchdown: jax.Array  # [4] highest clearance over the terrain of feet that touched down, else 0 [m]
     shank_collisions: jax.Array  # number of knee/shank points below the terrain
     joint_limit_excess: jax.Array  # [12] rad beyond the soft joint limits (>= 0)
     fell: jax.Array  # 1 if the episode ended by a fall this step
@@ -122,6 +127,14 @@ def feet_air_time(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
     return jnp.sum((q.air_time_on_touchdown - cfg.air_time_target) * q.touchdown) * moving
 
 
+def feet_swing_height(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
+    """Sum over touchdowns of (swing peak / target - 1)^2, only when asked to move (Playground's Go1 feet_height,
+    used with a negative scale): a gait that always lifts its feet to the target clears a step it cannot see."""
+    moving = jnp.linalg.norm(q.command[:2]) > 0.1
+    err = q.swing_peak_on_touchdown / cfg.swing_height_target - 1.0
+    return jnp.sum(jnp.square(err) * q.touchdown) * moving
+
+
 def collision(q: StepQuantities, cfg: RewardConfig) -> jax.Array:
     """Number of knee/shank points touching the terrain."""
     return q.shank_collisions
@@ -153,6 +166,7 @@ REWARD_TERMS: dict[str, Term] = {
     "dof_acc": dof_acc,
     "action_rate": action_rate,
     "feet_air_time": feet_air_time,
+    "feet_swing_height": feet_swing_height,
     "collision": collision,
     "dof_pos_limits": dof_pos_limits,
     "stand_still": stand_still,

@@ -130,6 +130,48 @@ def test_every_active_reward_term_is_logged(env: envs.Go1Env, rollout: dict) -> 
     assert logged <= set(rewards.REWARD_TERMS)
 
 
+def test_swing_peak_is_each_swings_highest_foot_clearance(env: envs.Go1Env, rollout: dict) -> None:
+    peaks = np.stack([np.asarray(st.info["swing_peak"]) for st in rollout["states"]])  # [steps, envs, 4]
+    contact = np.stack([np.asarray(st.info["last_contact"]) for st in rollout["states"]])
+    assert np.all(np.isfinite(peaks)) and np.all(peaks >= 0.0) and np.all(peaks < 1.0)
+    np.testing.assert_array_equal(peaks[contact], 0.0)  # a foot on the ground starts its next swing from 0
+    swinging = (
+        ~contact[1:] & ~contact[:-1] & (np.stack([np.asarray(st.done) for st in rollout["states"][1:]]) == 0)[..., None]
+    )
+    assert np.all(peaks[1:][swinging] >= peaks[:-1][swinging])  # within a swing the peak never comes down
+    assert peaks.max() > 0.01  # random actions lift feet
+
+
+def test_feet_swing_height_penalizes_touchdowns_below_and_above_the_target() -> None:
+    import dataclasses
+
+    z3, z4, z12 = jnp.zeros(3), jnp.zeros(4), jnp.zeros(12)
+    q = rewards.StepQuantities(
+        command=jnp.array([0.5, 0.0, 0.0]), lin_vel=z3, ang_vel=z3, gravity=jnp.array([0.0, 0.0, -1.0]),
+        joint_pos=z12, joint_vel=z12, joint_acc=z12, torques=z12, action=z12, last_action=z12,
+        air_time_on_touchdown=z4, touchdown=jnp.array([1.0, 1.0, 0.0, 0.0]),
+        swing_peak_on_touchdown=jnp.array([0.05, 0.15, 0.0, 0.0]), shank_collisions=jnp.float32(0.0),
+        joint_limit_excess=z12, fell=jnp.float32(0.0),
+    )  # fmt: skip
+    cfg = dataclasses.replace(envs.rough().rewards, swing_height_target=0.1)
+    np.testing.assert_allclose(rewards.feet_swing_height(q, cfg), 0.25 + 0.25, rtol=1e-6)  # (0.5 - 1)^2 + (1.5 - 1)^2
+    standing = q.replace(command=z3)
+    assert float(rewards.feet_swing_height(standing, cfg)) == 0.0
+
+
+def test_a_reward_term_at_scale_zero_is_no_config_difference() -> None:
+    import dataclasses
+
+    from common import configio
+
+    cfg = envs.rough()
+    scales = {k: v for k, v in cfg.rewards.scales.items() if v != 0}
+    without = dataclasses.replace(cfg, rewards=dataclasses.replace(cfg.rewards, scales=scales))
+    assert configio.differences(cfg, without) == []
+    other = dataclasses.replace(cfg, rewards=dataclasses.replace(cfg.rewards, scales={**scales, "torques": -1.0}))
+    assert configio.differences(cfg, other) == ["rewards.scales"]
+
+
 def test_actions_move_the_robot_and_pushes_happen(env: envs.Go1Env, rollout: dict) -> None:
     s = observations.slice_of(env.cfg, "privileged", "push_force")
     pushes = [np.abs(np.asarray(st.obs["privileged"])[:, s]).max() for st in rollout["states"]]
@@ -182,7 +224,8 @@ def test_only_positive_clips_the_other_terms_but_keeps_the_fall_penalty() -> Non
     q = rewards.StepQuantities(
         command=z3, lin_vel=z3, ang_vel=z3, gravity=jnp.array([0.0, 0.0, -1.0]), joint_pos=z12, joint_vel=z12,
         joint_acc=z12, torques=jnp.full(12, 2.0), action=z12, last_action=z12, air_time_on_touchdown=z4,
-        touchdown=z4, shank_collisions=jnp.float32(0.0), joint_limit_excess=z12, fell=jnp.float32(1.0),
+        touchdown=z4, swing_peak_on_touchdown=z4, shank_collisions=jnp.float32(0.0), joint_limit_excess=z12,
+        fell=jnp.float32(1.0),
     )  # fmt: skip
     cfg = dataclasses.replace(envs.rough().rewards, scales={"torques": -1.0, "termination": -200.0})
     total, terms = rewards.compute(q, cfg, dt=0.02)
