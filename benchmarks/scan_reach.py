@@ -5,10 +5,11 @@ A teacher "with reach r" sees the scan points within r metres of its base along 
 column across it) as they are; every point further ahead or behind reads the mean of those near points, as if the
 ground went on at the level under the robot (reach 0: every point reads 0, flat ground at the nominal height). The
 rest of the privileged observation is untouched. The teacher was not trained that way, so its success with a short
-reach is a floor on what a teacher of that reach could do; if the student scores about what the teacher does with the
-reach of its own legs, what it lacks is the view ahead, which no proprioceptive history gives.
+reach is a floor on what a teacher of that reach could do. (It is a low one: cut to 0.3 m the default teacher scores
+about what its student does, yet a teacher trained with that scan scores above the uncut one, and its students no
+higher than before; benchmarks/RESULTS.md.)
 
-Usage: python benchmarks/scan_reach.py [--teacher checkpoints/teacher] [--student checkpoints/student]
+Usage: python benchmarks/scan_reach.py [--teacher checkpoints/v2/teacher] [--student checkpoints/v2/student]
            [--reach 0.5 0.3 0] [--terrains stairs_up stairs_down obstacles] [--levels 3 5 7] [--split dev]
 """
 
@@ -64,8 +65,8 @@ def main() -> None:
     from pipeline.policies import policy_factories
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--teacher", default="checkpoints/teacher")
-    parser.add_argument("--student", default="checkpoints/student")
+    parser.add_argument("--teacher", default="checkpoints/v2/teacher")  # (the 17-column scan there is to cut)
+    parser.add_argument("--student", default="checkpoints/v2/student")
     parser.add_argument("--reach", nargs="+", type=float, default=[0.5, 0.3, 0.0], help="metres; 0: no scan")
     parser.add_argument(
         "--terrains", nargs="+", default=["stairs_up", "stairs_down", "obstacles"], choices=TERRAIN_NAMES

@@ -137,23 +137,23 @@ def test_eval_checks_each_policy_on_the_observations_it_reads(tmp_path: pathlib.
     from pipeline.policies import policy_factories
     from teacher import checkpoint, transfer
 
-    near = tmp_path / "near"
-    saved, _ = checkpoint.read_config(ROOT / "checkpoints" / "teacher")
+    near, wide = tmp_path / "near", ROOT / "checkpoints" / "v2"  # (v2: the teacher of the 17-column scan)
+    saved, _ = checkpoint.read_config(wide / "teacher")
     run = dataclasses.replace(saved, env=dataclasses.replace(saved.env, height_scan_x=(-0.3, 0.3, 7)))
     columns = transfer.subset_columns(saved.env, run.env)
-    params = checkpoint.load_teacher(ROOT / "checkpoints" / "teacher").params
+    params = checkpoint.load_teacher(wide / "teacher").params
     proprio = observations.sizes(run.env)["proprio"]
     checkpoint.save(near / "teacher", run, transfer.select_columns(params, columns, proprio), {"env_steps": 0})
-    shutil.copytree(ROOT / "checkpoints" / "student", near / "student")  # (as if distilled from that teacher)
+    shutil.copytree(wide / "student", near / "student")  # (as if distilled from that teacher)
     config = json.loads((near / "student" / "config.json").read_text())
     config["teacher_run"]["env"]["height_scan_x"] = [-0.3, 0.3, 7]
     (near / "student" / "config.json").write_text(json.dumps(config))
     (near / "student" / "obs_layout.json").write_bytes(observations.layout_json(run.env))
-    _, factories = policy_factories((str(ROOT / "checkpoints" / "teacher"), str(near / "student")))
+    _, factories = policy_factories((str(wide / "teacher"), str(near / "student")))
     assert len(factories) == 2
     refused = r"near/teacher was trained on privileged observation layout .*height_scan', 77"
     with pytest.raises(SystemExit, match=refused):
-        policy_factories((str(ROOT / "checkpoints" / "teacher"), str(near / "teacher")))
+        policy_factories((str(wide / "teacher"), str(near / "teacher")))
 
 
 def test_eval_names_policies_of_one_directory_name_by_their_paths(tmp_path: pathlib.Path) -> None:

@@ -15,7 +15,7 @@ SHIPPED = sorted(p.parent for p in (ROOT / "checkpoints").glob("**/config.json")
 
 def test_the_shipped_checkpoints_are_found() -> None:
     names = {str(p.relative_to(ROOT / "checkpoints")) for p in SHIPPED}
-    assert {"teacher", "student", "bc", "v1/teacher", "v1/student", "v1/bc"} <= names
+    assert {"teacher", "student", "bc", "v2/teacher", "v2/student", "v1/teacher", "v1/student", "v1/bc"} <= names
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: str(p.relative_to(ROOT / "checkpoints")))

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import pathlib
 
@@ -64,8 +65,8 @@ def test_brax_bc_distils_the_teacher_into_a_blind_student(tmp_path: pathlib.Path
     from brax.training.agents.bc import train as bc
 
     brax_shim()
-    env = envs.Go1Env(smoke_config())
     teacher = load_teacher(SHIPPED_TEACHER)
+    env = envs.Go1Env(dataclasses.replace(smoke_config(), height_scan_x=teacher.run.env.height_scan_x))  # its scan
     networks = functools.partial(
         bc_networks.make_bc_networks, policy_obs_key="proprio", policy_hidden_layer_sizes=(64, 64)
     )

@@ -27,7 +27,8 @@ def test_the_torch_teacher_gives_the_flax_teachers_actions() -> None:
     """The shipped teacher converted to rsl_rl's model interface: same actions on recorded observations (1e-5),
     and on observations far outside the statistics (the +-5 std clip)."""
     teacher = load_teacher(SHIPPED_TEACHER)
-    obs = twin_observations(teacher)["privileged"].reshape(-1, 266)
+    recorded = twin_observations(teacher)["privileged"]
+    obs = recorded.reshape(-1, recorded.shape[-1])
     wild = np.random.default_rng(0).normal(0.0, 20.0, obs[:64].shape).astype(np.float32)
     inputs = np.concatenate([obs, wild]).astype(np.float32)
     group = {"privileged": torch.zeros(1, inputs.shape[1])}

@@ -13,17 +13,16 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import envs
 from envs.contract import contract as env_contract
 from evaluation.exported import ExportedPolicy, read_contract
 from pipeline.export import export
 from student import checkpoint as student_ckpt
 from student.checkpoint import load_student
-from teacher.checkpoint import load_teacher
+from teacher.checkpoint import load_teacher, read_config
 from tests.helpers import train_main, twin_observations
 
 CHECKPOINTS = pathlib.Path(__file__).parents[2] / "checkpoints"
-OURS = env_contract(envs.rough(), "privileged")  # the shipped checkpoints' env
+OURS = env_contract(read_config(CHECKPOINTS / "teacher")[0].env, "privileged")  # the shipped checkpoints' env
 
 
 @pytest.fixture(scope="module")

@@ -18,9 +18,11 @@ from teacher.checkpoint import load_teacher
 from tests.helpers import train_main, twin_observations
 
 CHECKPOINTS = pathlib.Path(__file__).parents[2] / "checkpoints"
+# (v2/teacher: a policy from elsewhere is evaluated in the default env, whose height scan is that teacher's)
 OURS = env_contract(envs.rough(), "privileged")
+TEACHER = CHECKPOINTS / "v2" / "teacher"
 
-# A user's module: the shipped teacher (its .npz and NumPy forward pass) dressed as a policy from another framework,
+# A user's module: the v2 teacher (its .npz and NumPy forward pass) dressed as a policy from another framework,
 # which lists the observation slices in reverse order and drives joints with twice the action scale about a pose
 # 0.1 rad off this env's. Its act undoes all three, so adapted to this env it must give the teacher's actions.
 FOREIGN = """
@@ -73,7 +75,7 @@ def not_a_pair():
 @pytest.fixture(scope="module")
 def user_dir(tmp_path_factory: pytest.TempPathFactory) -> pathlib.Path:
     d = tmp_path_factory.mktemp("user")
-    export(CHECKPOINTS / "teacher", d / "teacher.npz")
+    export(TEACHER, d / "teacher.npz")
     (d / "my_policy.py").write_text(FOREIGN)
     return d
 
@@ -84,7 +86,7 @@ def test_a_foreign_contract_is_adapted_exactly(user_dir, monkeypatch) -> None:
 
     contract, act = load_factory("my_policy:make")
     assert contract["action"]["scale"] == 0.5 and contract["observation"]["privileged"][0]["name"] == "joint_offset"
-    recorded = twin_observations(load_teacher(CHECKPOINTS / "teacher"), steps=30)
+    recorded = twin_observations(load_teacher(TEACHER), steps=30)
     foreign = ContractPolicy(contract, act, OURS, "my_policy:make")
     reference = ExportedPolicy(user_dir / "teacher.npz", OURS)
     assert not foreign.adapter.same_action
