@@ -62,8 +62,8 @@ class DaggerConfig:
     teacher's (envs start at levels 0..max_init_level and move up as they succeed)."""
     iterations: int = 15
     """DAgger iterations N (the first is behaviour cloning when beta_1 = 1). 15 x 4096 envs x 100 steps = 6.1M
-    env steps, 2.3% of the shipped teacher's 268.6M (two PPO runs), 2.3 min on one H100 with compiling
-    (checkpoints/v2/student: 4.1% of its teacher's)."""
+    env steps, 2.3% of the shipped teacher's 268.6M (two PPO runs); checkpoints/v2/student took 2.3 min alone on
+    one H100 with compiling."""
     beta_schedule: BetaSchedule = "indicator"
     """`indicator` (beta_1 = 1, then 0), `exponential` (p^(i-1)), `linear` (1 -> 0 over the run), `constant`."""
     beta_p: float = 0.5
