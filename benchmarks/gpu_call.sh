@@ -31,6 +31,7 @@
 #                    prio --dagger.priority 0.6"), PARALLEL=k at a time (default 2), from TEACHER (default
 #                    checkpoints/teacher), 15 iterations each, bringing back $OUT/NAME.tar per run as student mode
 #                    does (at most 6 runs: a call brings back 8 files); their wall-clocks are not solo figures
+#                    (PARALLEL=3 on an 80 GB H100: one of the three ran out of GPU memory in its fit; 2 fit)
 # CACHE=1 keeps compiled programs across runs (see below). KNEES=on|off|both sets the env benchmarks'
 # physics.knee_contacts (default: the config's); BENCH_FLAGS are extra env_throughput.py flags (e.g. --timestep
 # 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are extra `train.py teacher` flags for bench/teacher/resume (e.g.
