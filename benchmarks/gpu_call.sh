@@ -32,6 +32,9 @@
 #                    checkpoints/teacher), 15 iterations each, bringing back $OUT/NAME.tar per run as student mode
 #                    does (at most 6 runs: a call brings back 8 files); their wall-clocks are not solo figures
 #                    (PARALLEL=3 on an 80 GB H100: one of the three ran out of GPU memory in its fit; 2 fit)
+# A teacher and its students in one call: `source .whl/install-on-gpu.sh && export WHEELS_INSTALLED=1 || exit 1;
+# bash benchmarks/gpu_call.sh teacher 4.5; TEACHER=/tmp/run/$(cat /tmp/run/LATEST) STUDENT_JOBS="s0 --seed 0; s1
+# --seed 1" bash benchmarks/gpu_call.sh students 235` (about 9 minutes).
 # CACHE=1 keeps compiled programs across runs (see below). KNEES=on|off|both sets the env benchmarks'
 # physics.knee_contacts (default: the config's); BENCH_FLAGS are extra env_throughput.py flags (e.g. --timestep
 # 0.005 0.01 --knee-condim 3 1); TEACHER_FLAGS are extra `train.py teacher` flags for bench/teacher/resume (e.g.
@@ -76,11 +79,10 @@ run_jobs() {  # run_jobs LAUNCH K DEADLINE JOB...: `LAUNCH INDEX SECONDS_LEFT WO
 }
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
-run=/tmp/run
-rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
+run=/tmp/run  # the teacher modes' run directory (cleared by them alone, so a later mode of one call can use it)
 case "$mode" in student|students|finetune|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
 if [ "$mode" = students ]; then
-  rm -rf /tmp/students_logs && mkdir -p /tmp/students_logs  # (as $run above)
+  rm -rf /tmp/students_logs && mkdir -p /tmp/students_logs  # (a warm machine keeps /tmp between calls)
   deadline=$(( $(date +%s) + minutes ))
   IFS=';' read -ra jobs <<< "${STUDENT_JOBS:?students mode needs STUDENT_JOBS}"
   [ "${#jobs[@]}" -le 6 ] || { echo "STUDENT_JOBS: at most 6 runs (a call brings back 8 files)" >&2; exit 2; }
@@ -98,7 +100,7 @@ if [ "$mode" = students ]; then
 fi
 if [ "$mode" = distillers ]; then
   d=/tmp/distillers
-  rm -rf $d && mkdir -p $d  # (as $run above)
+  rm -rf $d && mkdir -p $d  # (a warm machine keeps /tmp between calls)
   deadline=$(( $(date +%s) + minutes ))
   # JOBS: ';'-separated "SYSTEM FLAGS..." (e.g. "rsl_mlp --rsl-normalize --tag _norm; ours_dagger --seed 1 --tag _s1"),
   # by default each of SYSTEMS with DISTILL_FLAGS
@@ -132,7 +134,7 @@ for f in sorted(d.glob('j*/distillers.json'), key=lambda f: int(f.parent.name[1:
 fi
 if [ "$mode" = rsl_ppo ]; then
   r=/tmp/rsl_ppo
-  rm -rf $r && mkdir -p $r  # (as $run above)
+  rm -rf $r && mkdir -p $r  # (a warm machine keeps /tmp between calls)
   [ -d .carry/rsl_ppo ] && cp -r .carry/rsl_ppo/. $r/
   python3 benchmarks/rsl_ppo.py --run-dir $r --minutes "$minutes" ${PPO_FLAGS:-} 2>&1 | tr '\r' '\n' \
     | grep -E "Learning iteration|Total steps|Steps per second|Mean reward|terrain_level|resumed|^\{|Error|error" \
@@ -145,7 +147,7 @@ if [ "$mode" = finetune ]; then
   # PPO fine-tuning of STUDENT (default checkpoints/student) from TEACHER (default checkpoints/teacher) for at most
   # MINUTES seconds; FINETUNE_FLAGS are extra `train.py finetune` flags. Brings back $OUT/${NAME:-finetune}.tar.
   frun=/tmp/${NAME:-finetune}
-  rm -rf "$frun"  # (as $run above)
+  rm -rf "$frun"  # (a warm machine keeps /tmp between calls)
   t_start=$(date +%s.%N)
   timeout "$minutes" python3 train.py finetune --student "${STUDENT:-checkpoints/student}" \
     --teacher "${TEACHER:-checkpoints/teacher}" --run-dir "$frun" ${FINETUNE_FLAGS:-} 2>&1 | tr '\r' '\n' \
@@ -158,7 +160,7 @@ if [ "$mode" = finetune ]; then
 fi
 if [ "$mode" = student ]; then
   srun=/tmp/${NAME:-student}
-  rm -rf "$srun"  # (as $run above)
+  rm -rf "$srun"  # (a warm machine keeps /tmp between calls)
   t_start=$(date +%s.%N)
   timeout ${STUDENT_SECONDS:-300} python3 train.py student --teacher ${TEACHER:-.carry/teacher} --run-dir $srun --dagger.iterations "$minutes" \
     --dagger.mode "${MODE:-dagger}" \
@@ -183,6 +185,7 @@ if [ "$mode" = throughput ]; then
     2>&1 | grep -v "Failed to import" | tee -a "$log"
   exit 0
 fi
+rm -rf $run  # a warm machine keeps /tmp between calls: never bring back an earlier call's run
 if [ "$mode" = bench ]; then
   # TYPES (default: all) limits the single-type rows, e.g. TYPES="" times only the terrain mix.
   python3 benchmarks/env_throughput.py --num-envs 8192 --types-at 8192 --baseline --unroll 50 \
