@@ -4,8 +4,8 @@ A teacher reads its privileged observation through two first layers (the latent 
 proprioception, and the critic's, on all of it) and the normalizer's per-column statistics. For an observation
 that keeps every slice but samples fewer scan points, each kept column keeps its row of those layers and its
 statistics, and the dropped ones are cut out: the cut network computes what the full one did with every dropped
-point at its running mean (normalized 0). PPO then fine-tunes it, e.g. a teacher that sees only the ground under
-its body (`--env.height-scan-x -0.3 0.3 7`), whose gait a blind student can copy.
+point at its running mean (normalized 0). PPO then fine-tunes it, e.g. a teacher that sees only the ground near
+its body (`--env.height-scan-x -0.3 0.3 7`: the shipped teacher).
 
 Written by hand: flax has no row surgery of a trained layer, and the points are matched by position, which only
 this project's scan grid defines.
