@@ -37,15 +37,14 @@ sys.path[:0] = [str(ROOT)]  # the repo root (no install needed)
 
 
 def _twin_job():
-    """The timed callable of the `twin` workload (the setup, imports and episode list, happen before the barrier)."""
+    """The timed callable of the `twin` workload (its setup runs before the barrier)."""
     from evaluation.episodes import suite
     from evaluation.policy import zero_policy
     from evaluation.runner import POLICY_BATCH, run_group
     from pipeline.policies import _load
 
     cfg = _load(str(ROOT / "checkpoints" / "teacher"))[0]
-    episodes = [e for e in suite(False, (5,), None, None, ("stairs_up",), "dev")]
-    episodes = (episodes * POLICY_BATCH)[:POLICY_BATCH]
+    episodes = (suite(False, (5,), None, None, ("stairs_up",), "dev") * POLICY_BATCH)[:POLICY_BATCH]
     return lambda: run_group(cfg, zero_policy, episodes, nominal=False)
 
 
@@ -55,7 +54,7 @@ def _policy_job(checkpoint: str, calls: int = 1500):
     from evaluation.runner import POLICY_BATCH
     from pipeline.policies import _load
 
-    cfg, layout, policy_cls = _load(checkpoint)
+    _, layout, policy_cls = _load(checkpoint)
     policy = policy_cls(checkpoint)
     rng = np.random.default_rng(0)
     sizes = {g: sum(n for _, n in slices) for g, slices in layout.items()}
@@ -114,12 +113,8 @@ def group_work(workers: int) -> list[tuple[int, float]]:
 
     with runner.worker_pool(workers, warm_up) as pool:
         cfg, factories = policy_factories(tuple(str(ROOT / "checkpoints" / p) for p in ("teacher", "student", "bc")))
-        episodes = suite(split="test")  # the default suite
-        order = sorted(range(len(episodes)), key=lambda i: (-runner._expected_length(episodes[i]), i))
-        chunks = -(-len(order) // runner.POLICY_BATCH)
-        size = runner.POLICY_BATCH * runner.chunks_for(chunks * len(factories), workers)
-        groups = [order[i : i + size] for i in range(0, len(order), size)]
-        jobs = [(cfg, f, [episodes[i] for i in g], False, 0.0) for g in groups for f in factories.values()]
+        policies = {name: (f, 0.0) for name, f in factories.items()}
+        _, jobs = runner.plan(cfg, policies, suite(split="test"), False, None, workers)  # the default suite
         return pool.map(_timed_group, jobs, chunksize=1) if pool else [_timed_group(j) for j in jobs]
 
 

@@ -185,12 +185,7 @@ def run_policies(
     A chunk's policy is called until its longest episode ends, so episodes of one command class (of similar length:
     `stand` and `turning` never reach the map's edge) are chunked together, the longest first so that the workers
     finish together. Chunking and grouping change no result (see the module docstring)."""
-    order = sorted(range(len(episodes)), key=lambda i: (-_expected_length(episodes[i]), i))
-    chunks = -(-len(order) // POLICY_BATCH)
-    size = POLICY_BATCH * (chunks_per_group or chunks_for(chunks * len(policies), workers))
-    groups = [order[i : i + size] for i in range(0, len(order), size)]
-    tasks = [(name, group) for group in groups for name in policies]  # longest groups of every policy first
-    jobs = [(cfg, policies[name][0], [episodes[i] for i in group], nominal, policies[name][1]) for name, group in tasks]
+    tasks, jobs = plan(cfg, policies, episodes, nominal, chunks_per_group, workers)
     use_pool = pool is not None and len(jobs) > 1
     parts = pool.map(_run_group_job, jobs, chunksize=1) if use_pool else map(_run_group_job, jobs)
     results: dict[str, list[EpisodeResult | None]] = {name: [None] * len(episodes) for name in policies}
@@ -198,6 +193,25 @@ def run_policies(
         for i, r in zip(group, part):
             results[name][i] = r
     return results  # type: ignore[return-value]
+
+
+def plan(
+    cfg: EnvConfig,
+    policies: dict[str, tuple[PolicyFactory, float]],
+    episodes: Sequence[Episode],
+    nominal: bool,
+    chunks_per_group: int | None,
+    workers: int,
+) -> tuple[list[tuple[str, list[int]]], list[tuple]]:
+    """run_policies' groups: (policy name, indices into `episodes`) per task, and each task's job for
+    _run_group_job, the longest groups of every policy first."""
+    order = sorted(range(len(episodes)), key=lambda i: (-_expected_length(episodes[i]), i))
+    chunks = -(-len(order) // POLICY_BATCH)
+    size = POLICY_BATCH * (chunks_per_group or chunks_for(chunks * len(policies), workers))
+    groups = [order[i : i + size] for i in range(0, len(order), size)]
+    tasks = [(name, group) for group in groups for name in policies]
+    jobs = [(cfg, policies[name][0], [episodes[i] for i in group], nominal, policies[name][1]) for name, group in tasks]
+    return tasks, jobs
 
 
 def _expected_length(ep: Episode) -> float:
