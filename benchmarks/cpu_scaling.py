@@ -51,14 +51,15 @@ def _twin_job():
 def _policy_job(checkpoint: str, calls: int = 1500):
     import numpy as np
 
+    from envs import observations
     from evaluation.runner import POLICY_BATCH
     from pipeline.policies import _load
 
-    _, layout, policy_cls = _load(checkpoint)
+    cfg, layout, policy_cls = _load(checkpoint)
     policy = policy_cls(checkpoint)
     rng = np.random.default_rng(0)
-    sizes = {g: sum(n for _, n in slices) for g, slices in layout.items()}
-    obs = {g: rng.normal(size=(POLICY_BATCH, n)).astype(np.float32) for g, n in sizes.items()}
+    sizes = observations.sizes(cfg)
+    obs = {g: rng.normal(size=(POLICY_BATCH, sizes[g])).astype(np.float32) for g in layout}
     first = np.zeros(POLICY_BATCH, bool)
     policy(obs, first | True)  # compiles
 
