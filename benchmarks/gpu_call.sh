@@ -200,7 +200,7 @@ else
   flags="--resume"
 fi
 python3 train.py teacher --run-dir $run --max-minutes "$minutes" --checkpoint-every 20 --log-every 5 $flags ${TEACHER_FLAGS:-} 2>&1 \
-  | tr '\r' '\n' | grep -v "Failed to import" | awk 'NR % 20 == 0 || !/^teacher/' | tee -a "$log"
+  | tr '\r' '\n' | grep -v "Failed to import" | awk 'NR % 20 == 0 || !/%\|/' | tee -a "$log"
 # One file, $OUT/teacher.tar (LATEST, the newest checkpoint with its resume state, metrics.csv): a call brings back at
 # most 8 files, and a checkpoint's five beside another mode's output went over that (its params were lost). Unpack it
 # into .carry/run to resume, or take its checkpoint folder as a TEACHER.
