@@ -49,17 +49,43 @@ def steer(cfg: CommandConfig, cmd: Command, yaw: jax.Array) -> Command:
     return cmd.replace(value=cmd.value.at[2].set(jnp.where(cmd.heading_mode, wz, cmd.value[2])))
 
 
-# What a command asks for, as the CPU suite's command classes name it (evaluation/episodes.py COMMANDS): the
-# classes of the training distribution's commands, for scores per class.
-COMMAND_CLASSES = ("forward", "backward", "lateral", "turning", "stand")
+# What tracking a command means: the CPU suite's success rule (evaluation/tally.py), also the DAgger task rollout's
+# per-class check (student/segments.py), so the rule that picks a student's best iterate judges as the suite does.
+SUCCESS_FRACTION = 0.8  # of the commanded distance
+YAW_TOLERANCE = 0.2  # relative, on the commanded turn
+HEADING_TOLERANCE = 0.3  # [rad] mean |heading error| (17 deg)
+DRIFT_TOLERANCE = 0.5  # [m] while standing
 
 
-def command_class(cmd: Command) -> jax.Array:
-    """Index into COMMAND_CLASSES of (batched) commands: stand (no planar command, and a held heading or a yaw
-    rate under 0.2 rad/s), turning (a constant yaw rate of at least 0.3 rad/s, no heading), else by the planar
-    command's larger component: lateral, or forward / backward by the sign of vx."""
-    vx, vy, wz = cmd.value[..., 0], cmd.value[..., 1], cmd.value[..., 2]
-    stand = (jnp.hypot(vx, vy) == 0) & (cmd.heading_mode | (jnp.abs(wz) < 0.2))
-    turning = ~cmd.heading_mode & (jnp.abs(wz) >= 0.3)
-    lateral = jnp.abs(vy) > jnp.abs(vx)
-    return jnp.select([stand, turning, lateral, vx < 0], [4, 3, 2, 1], 0).astype(jnp.int32)
+def missed_parts(progress, commanded, turned, asked, heading_error, drift):
+    """Whether each part of a command was missed: (distance, turn, heading, drift), as np / jnp arrays or floats.
+    progress: distance along the commanded planar direction [m]; commanded: what the command asked for [m]; turned /
+    asked: yaw turned and asked for where no heading is held [rad]; heading_error: mean |heading error| where one
+    is held [rad] (NaN: none held, never a miss); drift: planar distance moved while told to stand [m]."""
+    return (
+        progress < SUCCESS_FRACTION * commanded,
+        abs(turned - asked) > YAW_TOLERANCE * abs(asked),
+        heading_error > HEADING_TOLERANCE,
+        drift > DRIFT_TOLERANCE,
+    )
+
+
+# The CPU suite's single-command episodes (evaluation/episodes.py COMMANDS; "change" joins forward and lateral):
+# vx, vy [m/s], yaw rate [rad/s], and whether the start's heading is held (the yaw rate steered to it, as
+# training's heading mode). DAgger's held-out task rollout drives each of its envs with one of them.
+SUITE_COMMANDS: dict[str, tuple[tuple[float, float, float], bool]] = {
+    "forward": ((0.6, 0.0, 0.0), True),
+    "lateral": ((0.0, 0.4, 0.0), True),
+    "turning": ((0.5, 0.0, 0.5), False),
+    "stand": ((0.0, 0.0, 0.0), True),
+    "backward": ((-0.4, 0.0, 0.0), True),
+    "fast": ((1.0, 0.0, 0.0), True),
+}
+
+
+def suite_command(cfg: CommandConfig, index: jax.Array, yaw: jax.Array) -> Command:
+    """SUITE_COMMANDS' entry at position `index` for a robot facing `yaw` (the heading it holds), steered."""
+    table = list(SUITE_COMMANDS.values())
+    value = jnp.asarray([v for v, _ in table], jnp.float32)[index]
+    hold = jnp.asarray([h for _, h in table])[index]
+    return steer(cfg, Command(value=value, heading=yaw, heading_mode=hold), yaw)

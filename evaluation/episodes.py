@@ -23,6 +23,7 @@ import numpy as np
 
 from envs import randomize
 from envs import terrain as terrain_lib
+from envs.commands import SUITE_COMMANDS
 from envs.config import EnvConfig
 from envs.terrain import TERRAIN_NAMES
 
@@ -41,13 +42,9 @@ class Segment:
 
 
 COMMANDS: dict[str, tuple[Segment, ...]] = {
-    "forward": (Segment(0.0, (0.6, 0.0, 0.0), True),),
-    "lateral": (Segment(0.0, (0.0, 0.4, 0.0), True),),
-    "turning": (Segment(0.0, (0.5, 0.0, 0.5), False),),
-    "stand": (Segment(0.0, (0.0, 0.0, 0.0), True),),
-    "backward": (Segment(0.0, (-0.4, 0.0, 0.0), True),),
-    "fast": (Segment(0.0, (1.0, 0.0, 0.0), True),),
-    "change": (Segment(0.0, (0.6, 0.0, 0.0), True), Segment(0.5, (0.0, 0.4, 0.0), True)),  # forward, then sideways
+    **{name: (Segment(0.0, value, hold),) for name, (value, hold) in SUITE_COMMANDS.items()},
+    # forward, then sideways
+    "change": (Segment(0.0, *SUITE_COMMANDS["forward"]), Segment(0.5, *SUITE_COMMANDS["lateral"])),
 }
 CommandName = Literal["forward", "lateral", "turning", "stand", "backward", "fast", "change"]
 DEFAULT_COMMANDS = ("forward",)

@@ -11,8 +11,9 @@ Per episode, over the steps it is alive, with each step's command the one of the
 
 success = no fall, progress >= SUCCESS_FRACTION x commanded, yaw_turned within YAW_TOLERANCE x yaw_commanded of
 it, heading_error <= HEADING_TOLERANCE and drift <= DRIFT_TOLERANCE, each where the command has that part: the
-whole command must be tracked, not only its distance. Also RMS planar-velocity and yaw-rate tracking errors, mean
-|torque| and the mechanical cost of transport sum(|tau . qdot|) dt / (m g progress).
+whole command must be tracked, not only its distance (the tolerances: envs/commands.py). Also RMS planar-velocity
+and yaw-rate tracking errors, mean |torque| and the mechanical cost of transport sum(|tau . qdot|) dt / (m g
+progress).
 """
 
 from __future__ import annotations
@@ -23,14 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.commands import missed_parts
 from envs.config import EnvConfig
 from envs.observations import base_quantities
 from evaluation.episodes import HEADING, Episode
 
-SUCCESS_FRACTION = 0.8  # of the commanded distance
-YAW_TOLERANCE = 0.2  # relative, on the commanded turn
-HEADING_TOLERANCE = 0.3  # [rad] mean |heading error| (17 deg)
-DRIFT_TOLERANCE = 0.5  # [m] while standing
 GRAVITY = 9.81
 
 
@@ -42,12 +40,7 @@ def misses(
 ) -> tuple[str, ...]:
     """The parts of MISSES an episode did not track (see the module docstring); empty when it tracked its whole
     command. A NaN heading error (no heading held) is never a miss."""
-    missed = (
-        progress < SUCCESS_FRACTION * commanded,
-        abs(turned - asked) > YAW_TOLERANCE * abs(asked),
-        heading_error > HEADING_TOLERANCE,
-        drift > DRIFT_TOLERANCE,
-    )
+    missed = missed_parts(progress, commanded, turned, asked, heading_error, drift)
     return tuple(name for name, m in zip(MISSES, missed, strict=True) if m)
 
 

@@ -12,8 +12,9 @@
             (+ mu ||y_hat - y||^2 on the auxiliary targets)
         score pi_{i+1} on held-out frames and on a held-out task rollout (student alone)                EVALUATE
     best of pi_1..pi_{N+1} by the task rollout (score_batch iterates per vmapped rollout; the teacher's own
-    rollout of the same start sets the bar for each command class) -> best/; pi_{N+1} ->
-    final/; the loss matrix L[i, j] of iterate j on D_i -> the empirical regret curve (student/no_regret.py).
+    rollout of the same start sets the bar for each command class, judged as the CPU suite does) -> best/;
+    pi_{N+1} -> final/; the loss matrix L[i, j] of iterate j on D_i -> the empirical regret curve
+    (student/no_regret.py).
 
 `make_dagger(env, teacher, run)` returns the pure, jittable pieces (collect, fit, dataset loss, task rollout);
 student/train.py's `run(cfg)` is the one impure loop around them, student/resume.py saves and restores its
@@ -34,37 +35,15 @@ import optax
 
 import envs
 from common.metrics import summarize_rollout
-from envs import commands, observations, rewards
+from envs import observations
 from student import buffer as buffer_lib
-from student import networks
+from student import networks, segments
 from student.config import StudentRun
 from teacher import Teacher
 
 LOSS_FRAMES = 16384  # frames (drawn with replacement) behind each on-policy and held-out loss
 SCORE = "task/reward_per_step"  # metrics of the held-out task rollout that pick the best iterate ...
 FALLS = "task/falls_per_minute"  # ... (falls per env-minute of the rollout; student/report.py best_iterate)
-CLASS_TRACKING = "task/tracking_{}"  # per command class (envs/commands.py): mean velocity tracking in [0, 1] ...
-CLASS_SHARE = "task/share_{}"  # ... over the class's steps, and their share of the rollout's steps
-TRACKING_TERMS = ("tracking_lin_vel", "tracking_ang_vel")
-
-
-def tracking(metrics: dict[str, jax.Array], cfg: rewards.RewardConfig, dt: float) -> jax.Array | None:
-    """Per-step velocity tracking in [0, 1]: the mean of the active tracking terms, unscaled (exp(-err^2 /
-    sigma), envs/rewards.py); None if neither is active."""
-    active = rewards.active_terms(cfg)
-    parts = [metrics[f"reward/{n}"] / (active[n][1] * dt) for n in TRACKING_TERMS if n in active]
-    return sum(parts) / len(parts) if parts else None
-
-
-def class_scores(track: jax.Array, classes: jax.Array) -> dict[str, jax.Array]:
-    """CLASS_TRACKING and CLASS_SHARE of every command class from per-step tracking and command classes [T, B]."""
-    out = {}
-    for k, name in enumerate(commands.COMMAND_CLASSES):
-        mask = (classes == k).astype(jnp.float32)
-        steps = jnp.sum(mask)
-        out[CLASS_TRACKING.format(name)] = jnp.sum(track * mask) / jnp.maximum(steps, 1.0)
-        out[CLASS_SHARE.format(name)] = steps / mask.size
-    return out
 
 
 @flax.struct.dataclass
@@ -245,28 +224,51 @@ def make_dagger(
             metrics["fit/priority_effective_share"] = buffer_lib.effective_share(weights_d, data.size)
         return FitState(params=fs.params.replace(network=weights), opt_state=opt_state), metrics
 
+    def scoring_start(key: jax.Array, num_envs: int) -> tuple[RolloutState, jax.Array]:
+        """Fresh envs driven by the CPU suite's commands, one class per env (student/segments.py), their first
+        observation and history showing them; and each env's class [B]."""
+        state = reset(jax.random.split(key, num_envs))
+        index = segments.classes(num_envs)
+        cmd = segments.commands_for(env.cfg.commands, index, observations.yaw_of(jnp, state.data.qpos[:, 3:7]))
+        obs = {k: v.at[:, observations.slice_of(env.cfg, k, "command")].set(cmd.value) for k, v in state.obs.items()}
+        state = state.replace(obs=obs, info={**state.info, "command": cmd})
+        history = jnp.repeat(obs["proprio"][:, None], h, axis=1)
+        return RolloutState(env=state, history=history, episode_step=jnp.zeros(num_envs, jnp.int32)), index
+
     def task_rollout(params: networks.StudentParams, key: jax.Array, teacher_acts: jax.Array) -> dict[str, jax.Array]:
-        """The student alone (deterministic) from fixed initial states: the task metrics that pick the best. With
-        `teacher_acts` (a bool) the teacher drives instead: the same start and command draws, its own scores."""
-        rs = layout(fresh_rollout(key, d.eval_envs), d.eval_envs)
+        """The student alone (deterministic) from fixed initial states, each env given one of the CPU suite's
+        commands: the task metrics that pick the best, and per command class the share of envs whose first
+        episode passed as a suite episode does (student/segments.py). With `teacher_acts` (a bool) the teacher
+        drives instead: the same starts and commands, its own scores."""
+        rs, index = scoring_start(key, d.eval_envs)
+        rs = layout(rs, d.eval_envs)
+        dt, resample = env.cfg.ctrl_dt, int(round(env.cfg.commands.resample_s / env.cfg.ctrl_dt))
 
-        def body(carry: RolloutState, _: None):
-            action, _ = apply(params, carry.history)
-            action = jnp.where(teacher_acts, teacher_infer(teacher.params, carry.env.obs["privileged"])[0], action)
-            nxt = step(carry.env, action)
+        def body(carry: tuple[RolloutState, segments.Sums, jax.Array, jax.Array], t: jax.Array):
+            rs, sums, counting, success = carry
+            action, _ = apply(params, rs.history)
+            action = jnp.where(teacher_acts, teacher_infer(teacher.params, rs.env.obs["privileged"])[0], action)
+            nxt = step(rs.env, action)
             done = nxt.done > 0
-            frame = nxt.obs["proprio"]
-            classes = commands.command_class(carry.env.info["command"])  # what this step's reward tracked
-            carry = RolloutState(nxt, networks.push_frame(carry.history, frame, done), carry.episode_step)
-            return carry, (nxt.reward, nxt.done, nxt.metrics, classes)
+            # the base after the step (before it where the env was reset: the state it ended in is gone)
+            qpos = jnp.where(done[:, None], rs.env.data.qpos, nxt.data.qpos)
+            qvel = jnp.where(done[:, None], rs.env.data.qvel, nxt.data.qvel)
+            sums = segments.add(sums, counting, qpos, qvel, rs.env.info["command"], dt)
+            # an env's first episode ends at a reset, at its command's resample or with the rollout; later ones
+            # (commands drawn as in training) are not judged
+            ended = counting & (done | (nxt.info["step"] % resample == 0) | (t == d.eval_steps - 1))
+            success = jnp.where(ended, segments.passed(sums, done & (nxt.metrics["episode/fell"] > 0)), success)
+            rs = RolloutState(nxt, networks.push_frame(rs.history, nxt.obs["proprio"], done), rs.episode_step)
+            return (rs, sums, counting & ~ended, success), (nxt.reward, nxt.done, nxt.metrics)
 
-        _, (reward, done, metrics, classes) = jax.lax.scan(body, rs, None, d.eval_steps)
+        false = jnp.zeros(d.eval_envs, bool)
+        carry = (rs, segments.zeros(d.eval_envs), ~false, false)
+        (_, _, _, success), (reward, done, metrics) = jax.lax.scan(body, carry, jnp.arange(d.eval_steps))
         summary = summarize_rollout(metrics, done, reward)
         out = {f"task/{k.split('/')[-1]}": v for k, v in summary.items() if not k.startswith("reward/")}
         minutes = d.eval_envs * d.eval_steps * env.cfg.ctrl_dt / 60.0
         out[FALLS] = jnp.sum(metrics["episode/fell"] * done) / minutes
-        track = tracking(metrics, env.cfg.rewards, env.cfg.ctrl_dt)
-        return out if track is None else {**out, **class_scores(track, classes)}
+        return {**out, **segments.class_success(success, index)}
 
     return DaggerFns(
         init=init,

@@ -13,40 +13,44 @@ import numpy as np
 
 from common import checkpoint as io
 from common import sharding
-from envs.commands import COMMAND_CLASSES
 from student import buffer as buffer_lib
 from student import checkpoint, no_regret
 from student.config import StudentRun
-from student.dagger import CLASS_SHARE, CLASS_TRACKING, FALLS, SCORE
+from student.dagger import FALLS, SCORE
+from student.segments import CLASS_ENVS, CLASS_SUCCESS, CLASSES
 from teacher.config import TeacherRun
 
 REWARD_TOLERANCE = 0.02  # see best_iterate
-CLASS_FRACTION = 0.85  # of the teacher's tracking that an iterate must keep in every command class (best_iterate)
-MIN_CLASS_SHARE = 0.005  # command classes with a smaller share of the rollout's steps are not judged
+CLASS_FRACTION = 0.75  # of the teacher's success that an iterate must keep in a command class (best_iterate)
+MIN_CLASS_ENVS = 20  # command classes that fewer of the rollout's envs ran are not judged
 TEACHER_TASK = "teacher_task.json"  # the teacher's task metrics on the same held-out rollout, in the run directory
 
 
 def failed_classes(row: dict[str, Any], teacher: dict[str, float]) -> list[str]:
-    """The command classes in which an iterate's tracking on the held-out task rollout is below CLASS_FRACTION
-    of the teacher's on the same starts and command draws."""
-    judged = [n for n in COMMAND_CLASSES if teacher.get(CLASS_SHARE.format(n), 0.0) >= MIN_CLASS_SHARE]
-    keys = {n: CLASS_TRACKING.format(n) for n in judged}
+    """The command classes (the CPU suite's, student/segments.py) in which a smaller share of an iterate's episodes
+    on the held-out task rollout passed, judged as the suite judges an episode, than CLASS_FRACTION of the
+    teacher's share on the same starts and commands."""
+    judged = [n for n in CLASSES if teacher.get(CLASS_ENVS.format(n), 0.0) >= MIN_CLASS_ENVS]
+    keys = {n: CLASS_SUCCESS.format(n) for n in judged}
     return [n for n, k in keys.items() if k in row and k in teacher and row[k] < CLASS_FRACTION * teacher[k]]
 
 
 def best_iterate(rows: list[dict[str, Any]], teacher: dict[str, float] | None = None) -> dict[str, Any]:
     """The row of the iterate with the fewest falls per minute on the held-out task rollout among those whose
     reward per step is within REWARD_TOLERANCE (relative) of the best one's; ties go to the higher reward. With
-    the teacher's task metrics, only iterates that fail no command class (failed_classes) compete, unless none
-    passes.
+    the teacher's task metrics, only the iterates that fail the fewest command classes (failed_classes) compete.
 
     Why falls first: the evaluation suite's success is "did not fall and covered >= 80% of the commanded
     distance", and most failed episodes are falls. After the first few iterations every iterate's reward per
-    step lies within ~2% of the others' (0.0245-0.0250 in the H100 runs of benchmarks/RESULTS.md), so picking
+    step lies within ~2% of the others' (0.0245-0.0250 in H100 runs, on training's commands), so picking
     its maximum picks noise; the falls separate them. The reward gate keeps a student that stands still (no
     falls, no tracking reward) from winning. Why classes: the reward and the falls average over the command
-    mix, and an iterate that gives up one class (a student that cannot step sideways) can still lead both."""
-    rows = [r for r in rows if not failed_classes(r, teacher or {})] or rows
+    mix, and an iterate that gives up one class (a student that cannot step sideways) can still lead both; the
+    fewest, not none: a student may trail its teacher by a quarter in a class (turning) at every iterate, and
+    an iterate that has lost a class (sidesteps at 0.60 against its sibling's 0.88 and the teacher's 0.88 in
+    benchmarks/RESULTS.md) also trails in others."""
+    failures = [len(failed_classes(r, teacher or {})) for r in rows]
+    rows = [r for r, n in zip(rows, failures, strict=True) if n == min(failures)]
     top = max(r[SCORE] for r in rows)
     gate = top - REWARD_TOLERANCE * abs(top)
     eligible = [r for r in rows if r[SCORE] >= gate]
@@ -78,8 +82,8 @@ def finish(
     failed = failed_classes(best, teacher)
     if failed:
         print(
-            f"note: no iterate tracks every command class within {CLASS_FRACTION:.0%} of the teacher; the best "
-            f"one falls short in {', '.join(failed)}"
+            f"note: no iterate tracks every command class within {CLASS_FRACTION:.0%} of the teacher's success; "
+            f"the best one falls short in {', '.join(failed)}"
         )
     for name, j in (("best", int(best["iterate"])), ("final", int(rows[-1]["iterate"]))):
         if write:
@@ -93,9 +97,13 @@ def finish(
         "best_iterate": int(best["iterate"]),
         "best_score": {SCORE: best[SCORE], FALLS: best.get(FALLS)},
         "best_failed_classes": failed,
-        "tracking_by_class": {
-            name: {"best": best.get(CLASS_TRACKING.format(name)), "teacher": teacher.get(CLASS_TRACKING.format(name))}
-            for name in COMMAND_CLASSES
+        "success_by_class": {
+            name: {
+                "best": best.get(CLASS_SUCCESS.format(name)),
+                "teacher": teacher.get(CLASS_SUCCESS.format(name)),
+                "envs": teacher.get(CLASS_ENVS.format(name)),
+            }
+            for name in CLASSES
         },
         "env_steps": rows[-1].get("env_steps", 0),
         "wall_clock_s": rows[-1].get("wall_clock_s", 0.0),

@@ -11,9 +11,9 @@ import jax
 import numpy as np
 import pytest
 
-from envs.commands import COMMAND_CLASSES
 from student import checkpoint as student_ckpt
 from student import report
+from student.segments import CLASSES
 from tests.helpers import DISTILL_ITERATIONS
 
 pytestmark = pytest.mark.slow
@@ -71,17 +71,15 @@ def test_best_iterate_is_the_best_scored_one(distilled: dict) -> None:
     teacher = json.loads((distilled["dir"] / report.TEACHER_TASK).read_text())  # the teacher's own rollout
     best = int(report.best_iterate(floats, teacher)["iterate"])
     assert all(r["task/falls_per_minute"] >= 0 for r in floats)
-    shares = [teacher[f"task/share_{name}"] for name in COMMAND_CLASSES]
-    assert sum(shares) == pytest.approx(1.0) and all(
-        0 <= r[f"task/tracking_{n}"] <= 1 for r in floats for n in COMMAND_CLASSES
-    )
+    assert all(0 <= r[f"task/success_{n}"] <= 1 for r in floats for n in CLASSES)
+    assert [teacher[f"task/envs_{n}"] for n in CLASSES] == [1, 1, 1, 1, 0, 0]  # 4 envs: the first four classes
     assert teacher["task/reward_per_step"] != floats[0]["task/reward_per_step"]  # it drove, not the student
     assert distilled["summary"]["best_iterate"] == best
     best_params = (distilled["dir"] / "best" / "params.msgpack").read_bytes()
     assert best_params == (distilled["dir"] / f"iterate_{best:03d}" / "params.msgpack").read_bytes()
     summary = json.loads((distilled["dir"] / "summary.json").read_text())
     assert np.asarray(summary["loss_matrix"]).shape == (3, 4)  # D_1..D_3 x iterates 1..4
-    assert summary["tracking_by_class"]["lateral"]["teacher"] == teacher["task/tracking_lateral"]
+    assert summary["success_by_class"]["lateral"]["teacher"] == teacher["task/success_lateral"]
     assert (distilled["dir"] / "dagger.png").is_file()
 
 
