@@ -10,7 +10,8 @@ The NumPy forward pass is the reference a robot computer without onnxruntime can
 `policy(MLP on [x_proprio, encoder(x_rest)])` with `x = clip((obs - mean) / std, -5, 5)`; for a student
 `head([x_last, latent(elu(hidden(flatten(convs(elu(embed(x)))))))])` over the history's frames, each conv a causal
 dilated convolution (dilation d > 0: left padding (k - 1) d) or a stride-2 pair convolution (d = 0), ELU after
-every layer but each network's last.
+every layer but each network's last; a GRU student runs `gru` (flax's GRUCell, from a zero state) over the
+embedded frames, oldest first, in place of `flatten(convs(...))`.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ CONTRACT_KEYS = ("joints", "default_pose_rad", "action", "control_dt_s", "observ
 INPUTS = {  # what a model reads: its contract's `inputs` -> the observation group its slices come from
     "privileged": "privileged",  # the privileged observation of this step (a teacher)
     "proprio": "proprio",  # this step's proprioception (a memoryless or self-recurrent student)
-    "proprio_history": "proprio",  # the last `history.frames` proprio frames, oldest first (a TCN student)
+    "proprio_history": "proprio",  # the last `history.frames` proprio frames, oldest first (a TCN or GRU student)
 }
 
 
@@ -57,6 +58,23 @@ def _conv(x: np.ndarray, kernel: np.ndarray, bias: np.ndarray, dilation: int) ->
     return sum(padded[:, j * dilation : j * dilation + t] @ kernel[j] for j in range(kernel.shape[0])) + bias
 
 
+def sigmoid(x: np.ndarray) -> np.ndarray:
+    return 0.5 * (np.tanh(0.5 * x) + 1.0)
+
+
+def _gru(w: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
+    """x [B, T, C] -> the last state [B, H] of flax's GRUCell run from zeros: r = s(x W_ir + b_ir + h W_hr),
+    u = s(x W_iz + b_iz + h W_hz), n = tanh(x W_in + b_in + r (h W_hn + b_hn)), h <- (1 - u) n + u h."""
+    h = np.zeros((x.shape[0], w["gru/hr/w"].shape[0]), np.float32)
+    for t in range(x.shape[1]):
+        xt = x[:, t]
+        r = sigmoid(xt @ w["gru/ir/w"] + w["gru/ir/b"] + h @ w["gru/hr/w"])
+        u = sigmoid(xt @ w["gru/iz/w"] + w["gru/iz/b"] + h @ w["gru/hz/w"])
+        n = np.tanh(xt @ w["gru/in/w"] + w["gru/in/b"] + r * (h @ w["gru/hn/w"] + w["gru/hn/b"]))
+        h = (1.0 - u) * n + u * h
+    return h
+
+
 def numpy_forward(w: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
     """Actions [B, 12] of .npz weights `w` for raw inputs: obs [B, obs] (teacher) or history [B, H, P] (student)."""
     x = np.clip((x - w["obs_mean"]) / w["obs_std"], -5.0, 5.0).astype(np.float32)
@@ -64,8 +82,11 @@ def numpy_forward(w: dict[str, np.ndarray], x: np.ndarray) -> np.ndarray:
         p = int(w["proprio_size"])
         return _mlp(w, "policy", np.concatenate([x[:, :p], _mlp(w, "encoder", x[:, p:])], axis=-1))
     y = elu(x @ w["embed/w"] + w["embed/b"])
-    for i, d in enumerate(w["conv_dilations"]):
-        y = elu(_conv(y, w[f"conv/{i}/w"], w[f"conv/{i}/b"], int(d)))
+    if "gru/ir/w" in w:
+        y = _gru(w, y)
+    else:
+        for i, d in enumerate(w["conv_dilations"]):
+            y = elu(_conv(y, w[f"conv/{i}/w"], w[f"conv/{i}/b"], int(d)))
     z = elu(y.reshape(y.shape[0], -1) @ w["hidden/w"] + w["hidden/b"]) @ w["latent/w"] + w["latent/b"]
     return _mlp(w, "head", np.concatenate([x[:, -1], z], axis=-1))
 

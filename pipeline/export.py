@@ -3,7 +3,8 @@ weights (`.npz`, run by evaluation/exported.py's pure-NumPy forward pass), each 
 (envs/contract.py) in the file's metadata and beside it as `<file>.contract.json`.
 
 The torch modules here mirror the flax networks layer for layer (the student's causal dilated convolutions as
-Conv1d with left padding, its stride-2 pair convolutions as Conv1d of stride 2); a test checks that the exported
+Conv1d with left padding, its stride-2 pair convolutions as Conv1d of stride 2, a GRU encoder as torch's GRU);
+a test checks that the exported
 files give the JAX policy's actions to 1e-5. Inputs are raw observations: normalization is inside.
 """
 
@@ -56,21 +57,25 @@ def weights(path: str | pathlib.Path) -> tuple[str, dict[str, np.ndarray], dict[
         from student.checkpoint import load_student
 
         s = load_student(path)
-        if s.run.network.encoder != "tcn":
-            raise CheckpointError(
-                f"{path} has a {s.run.network.encoder} encoder; export writes TCN students only (evaluate this one "
-                "from its checkpoint directory: train.py eval --policy DIR)"
-            )
+        if s.run.network.encoder not in ("tcn", "gru"):
+            raise CheckpointError(f"{path} has a {s.run.network.encoder} encoder; export writes TCN and GRU students")
         p = s.params.network["params"]
         arrays["obs_mean"] = np.asarray(s.params.obs_mean, np.float32)
         arrays["obs_std"] = np.asarray(s.params.obs_std, np.float32)
         enc = p["encoder"]
         arrays["embed/w"], arrays["embed/b"] = _dense(enc["Dense_0"])
-        convs = sorted((k for k in enc if k.startswith("Conv_")), key=lambda k: int(k.split("_")[1]))
-        for i, name in enumerate(convs):
-            arrays[f"conv/{i}/w"] = np.asarray(enc[name]["kernel"], np.float32)  # [kernel, in, out]
-            arrays[f"conv/{i}/b"] = np.asarray(enc[name]["bias"], np.float32)
-        arrays["conv_dilations"] = np.array(_conv_dilations(s.run.network, len(convs)), np.int32)  # 0: pair conv
+        if s.run.network.encoder == "gru":  # flax's GRUCell: gates ir, iz, in, hn with biases, hr, hz without
+            cell = enc["GRUCell_0"]
+            for gate in ("ir", "iz", "in", "hn"):
+                arrays[f"gru/{gate}/w"], arrays[f"gru/{gate}/b"] = _dense(cell[gate])
+            for gate in ("hr", "hz"):
+                arrays[f"gru/{gate}/w"] = np.asarray(cell[gate]["kernel"], np.float32)
+        else:
+            convs = sorted((k for k in enc if k.startswith("Conv_")), key=lambda k: int(k.split("_")[1]))
+            for i, name in enumerate(convs):
+                arrays[f"conv/{i}/w"] = np.asarray(enc[name]["kernel"], np.float32)  # [kernel, in, out]
+                arrays[f"conv/{i}/b"] = np.asarray(enc[name]["bias"], np.float32)
+            arrays["conv_dilations"] = np.array(_conv_dilations(s.run.network, len(convs)), np.int32)  # 0: pair
         # `nn.Dense(latent)(nn.elu(nn.Dense(128)(x)))` creates the outer layer first: Dense_1 is the latent's.
         arrays["hidden/w"], arrays["hidden/b"] = _dense(enc["Dense_2"])
         w, b = _dense(enc["Dense_1"])  # the latent's estimate, then the auxiliary targets' (not exported)
@@ -161,19 +166,55 @@ def torch_module(kind: str, arrays: dict[str, np.ndarray]) -> Any:
         def forward(self, x: torch.Tensor) -> torch.Tensor:  # [B, C, T]
             return self.conv(nn.functional.pad(x, (self.left, 0)) if self.left else x)
 
+    class TCN(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.convs = nn.ModuleList(Conv(i) for i in range(len(arrays["conv_dilations"])))
+
+        def forward(self, y: torch.Tensor) -> torch.Tensor:  # [B, H, C] -> [B, features]
+            y = y.transpose(1, 2)  # [B, C, H]
+            for conv in self.convs:
+                y = nn.functional.elu(conv(y))
+            return y.transpose(1, 2).flatten(1)  # time-major flatten
+
+    def no_bias(prefix: str) -> nn.Linear:
+        w = arrays[f"{prefix}/w"]
+        layer = nn.Linear(w.shape[0], w.shape[1], bias=False)
+        layer.weight.data = torch.tensor(w.T.copy())
+        return layer
+
+    class GRU(nn.Module):
+        """flax's GRUCell from a zero state over the frames, oldest first, unrolled (torch's nn.GRU exports with a
+        fixed batch size in the output's shape)."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            # (module names other than flax's: "in" is a Python keyword, which torch's exporter writes as code)
+            gates = {f"{g}_gate": linear(f"gru/{g}") for g in ("ir", "iz", "in", "hn")}
+            self.gate = nn.ModuleDict(gates | {f"{g}_gate": no_bias(f"gru/{g}") for g in ("hr", "hz")})
+
+        def forward(self, y: torch.Tensor) -> torch.Tensor:  # [B, H, C] -> the last state [B, hidden]
+            g = self.gate
+            h = torch.zeros(y.shape[0], g["hr_gate"].in_features)
+            for t in range(y.shape[1]):
+                x = y[:, t]
+                r = torch.sigmoid(g["ir_gate"](x) + g["hr_gate"](h))
+                u = torch.sigmoid(g["iz_gate"](x) + g["hz_gate"](h))
+                n = torch.tanh(g["in_gate"](x) + r * g["hn_gate"](h))
+                h = (1.0 - u) * n + u * h
+            return h
+
     class StudentPolicy(nn.Module):
         def __init__(self) -> None:
             super().__init__()
             self.normalize, self.embed = Normalize(), linear("embed")
-            self.convs = nn.ModuleList(Conv(i) for i in range(len(arrays["conv_dilations"])))
+            self.sequence = GRU() if "gru/ir/w" in arrays else TCN()
             self.hidden, self.latent, self.head = linear("hidden"), linear("latent"), mlp("head")
 
         def forward(self, history: torch.Tensor) -> torch.Tensor:
             x = self.normalize(history)  # [B, H, P]
-            y = nn.functional.elu(self.embed(x)).transpose(1, 2)  # [B, C, H]
-            for conv in self.convs:
-                y = nn.functional.elu(conv(y))
-            z = self.latent(nn.functional.elu(self.hidden(y.transpose(1, 2).flatten(1))))  # time-major flatten
+            y = self.sequence(nn.functional.elu(self.embed(x)))
+            z = self.latent(nn.functional.elu(self.hidden(y)))
             return self.head(torch.cat([x[:, -1], z], dim=-1))
 
     return StudentPolicy().eval()

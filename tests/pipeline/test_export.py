@@ -30,6 +30,12 @@ def recorded() -> dict[str, np.ndarray]:
     return twin_observations(load_teacher(CHECKPOINTS / "teacher"), steps=80)
 
 
+@pytest.fixture(scope="module")
+def student_onnx(tmp_path_factory) -> pathlib.Path:
+    """The shipped student exported once for the tests that read it (an ONNX export takes 20-40 s here)."""
+    return export(CHECKPOINTS / "student", tmp_path_factory.mktemp("export") / "student.onnx")
+
+
 def _histories(proprio: np.ndarray, frames: int) -> np.ndarray:
     """Every step's history window [steps * envs, frames, p], the first frame repeated before the start."""
     padded = np.concatenate([np.repeat(proprio[:1], frames - 1, axis=0), proprio])
@@ -37,34 +43,40 @@ def _histories(proprio: np.ndarray, frames: int) -> np.ndarray:
     return windows.transpose(0, 2, 1, 3).reshape(-1, frames, proprio.shape[-1])
 
 
-@pytest.mark.parametrize("kind", ["teacher", "student", "bc"])
+@pytest.mark.parametrize("kind", ["teacher", "student", "bc", "gru/student"])
 @pytest.mark.parametrize("suffix", [".onnx", ".npz"])
-def test_exported_files_give_the_jax_policys_actions(kind: str, suffix: str, recorded, tmp_path) -> None:
-    out = export(CHECKPOINTS / kind, tmp_path / f"{kind}{suffix}")
+def test_exported_files_give_the_jax_policys_actions(kind: str, suffix: str, recorded, student_onnx, tmp_path) -> None:
+    out = (
+        student_onnx
+        if (kind, suffix) == ("student", ".onnx")
+        else export(CHECKPOINTS / kind, tmp_path / f"{kind}{suffix}")
+    )
     policy = ExportedPolicy(out, OURS)
     if kind == "teacher":
         obs = recorded["privileged"].reshape(-1, recorded["privileged"].shape[-1])
         want = np.asarray(load_teacher(CHECKPOINTS / kind).policy(jnp.asarray(obs)))
     else:
         student = load_student(CHECKPOINTS / kind)
+        # both encoders go through the exporters: `gru/student` is a GRU, the other students TCNs
+        assert student.run.network.encoder == ("gru" if kind.startswith("gru") else "tcn")
         obs = _histories(recorded["proprio"], student.run.network.history_len)
         want = np.asarray(student.apply(student.params, jnp.asarray(obs))[0])
     got = policy.act(obs, None)
     assert np.abs(want).max() > 0.3
     np.testing.assert_allclose(got, want, atol=1e-5, rtol=0)
     contract = read_contract(out)
-    assert contract == json.loads((tmp_path / f"{kind}{suffix}.contract.json").read_text())
+    assert contract == json.loads(out.with_name(out.name + ".contract.json").read_text())
     assert contract["joints"][0] == "FR_hip_joint" and len(contract["default_pose_rad"]) == 12
     assert contract["control_dt_s"] == 0.02 and contract["action"]["scale"] == 0.25
     if kind != "teacher":
         assert contract["history"]["frames"] == 50 and contract["inputs"] == "proprio_history"
 
 
-def test_the_exported_students_history_follows_its_contract(recorded, tmp_path) -> None:
+def test_the_exported_students_history_follows_its_contract(recorded, student_onnx) -> None:
     """Fed step by step as the suite feeds it (`first` at the start), the exported student keeps the same history
     a robot loop would build from the contract, and so gives the JAX student's actions."""
     student = load_student(CHECKPOINTS / "student")
-    policy = ExportedPolicy(export(CHECKPOINTS / "student", tmp_path / "student.onnx"), OURS)
+    policy = ExportedPolicy(student_onnx, OURS)
     windows = _histories(recorded["proprio"], 50).reshape(len(recorded["proprio"]), -1, 50, 45)
     for t in range(len(recorded["proprio"])):
         obs = {"proprio": recorded["proprio"][t], "privileged": recorded["privileged"][t]}
@@ -96,8 +108,8 @@ def test_a_student_with_auxiliary_targets_acts_on_its_latent_and_exports_without
     np.testing.assert_allclose(exported.act(np.asarray(obs), None), want, atol=1e-5, rtol=0)
 
 
-def test_eval_scores_exported_files_and_names_what_is_wrong_with_a_bad_one(tmp_path) -> None:
-    onnx_file = export(CHECKPOINTS / "student", tmp_path / "student.onnx")
+def test_eval_scores_exported_files_and_names_what_is_wrong_with_a_bad_one(student_onnx, tmp_path) -> None:
+    onnx_file = student_onnx
     npz_file = export(CHECKPOINTS / "teacher", tmp_path / "teacher.npz")
     out = train_main("eval", "--policy", str(onnx_file), str(npz_file), "--terrains", "flat", "--levels", "0",
                      "--seeds", "1", "--workers", "1", "--out-dir", str(tmp_path / "eval"))  # fmt: skip
