@@ -21,8 +21,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT)]  # the repo root (no install needed)
 
 
-def scores(teacher_dir: str, student_dir: str, envs_n: int, steps: int, seed: int) -> tuple[dict, dict]:
-    """The task rollout's metrics with the teacher driving, then with the student driving."""
+def scores(teacher_dir: str, student_dir: str, envs_n: int, steps: int, seed: int, cache: dict) -> tuple[dict, dict]:
+    """The task rollout's metrics with the teacher driving, then with the student driving (the teacher's once per
+    rollout env config, kept in `cache`)."""
     import jax
 
     import envs
@@ -39,7 +40,10 @@ def scores(teacher_dir: str, student_dir: str, envs_n: int, steps: int, seed: in
     scoring = dataclasses.replace(student.run.dagger, eval_envs=envs_n, eval_steps=steps)
     task = jax.jit(make_dagger(env, teacher, dataclasses.replace(student.run, dagger=scoring)).task_rollout)
     key = jax.random.PRNGKey(seed)
-    return floats(task(student.params, key, True)), floats(task(student.params, key, False))
+    config = repr(env.cfg)  # (an EnvConfig holds dicts: not hashable)
+    if config not in cache:
+        cache[config] = floats(task(student.params, key, True))
+    return cache[config], floats(task(student.params, key, False))
 
 
 def main() -> None:
@@ -55,9 +59,9 @@ def main() -> None:
     from student.report import failed_classes
     from student.segments import CLASS_ENVS, CLASS_SUCCESS, CLASSES
 
-    rows = {}
+    rows, cache = {}, {}
     for path in args.students:
-        teacher, student = scores(args.teacher, path, args.envs, args.steps, args.seed)
+        teacher, student = scores(args.teacher, path, args.envs, args.steps, args.seed, cache)
         rows[path] = {"teacher": teacher, "student": student, "failed": failed_classes(student, teacher)}
         cells = [
             f"{n} {student[CLASS_SUCCESS.format(n)]:.2f}/{teacher[CLASS_SUCCESS.format(n)]:.2f}"
