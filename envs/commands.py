@@ -70,6 +70,25 @@ def missed_parts(progress, commanded, turned, asked, heading_error, drift):
     )
 
 
+def step_sums(xp, lin_vel, yaw_rate, yaw, world_vel, value, hold, heading, alive, dt) -> dict:
+    """One control step's share of the sums an episode is scored by (missed_parts' inputs), per env [B], as np or
+    jnp: lin_vel [B, 2+] base-frame planar velocity, yaw_rate / yaw [B] the base's, world_vel [B, 2] world-frame
+    planar velocity, value [B, 3] the command (steered: its yaw rate is the one asked for), hold [B] whether it
+    holds `heading` [B or scalar], alive [B] 1.0 where the step counts, dt the control step [s]."""
+    speed = xp.linalg.norm(value[..., :2], axis=-1)
+    direction = value[..., :2] / xp.maximum(speed, 1e-9)[..., None]
+    held = alive * hold
+    return {
+        "progress": alive * xp.sum(lin_vel[..., :2] * direction, axis=-1) * dt,
+        "commanded": alive * speed * dt,
+        "heading_err": held * xp.abs(xp.arctan2(xp.sin(yaw - heading), xp.cos(yaw - heading))),
+        "held_steps": held,
+        "yaw_turned": (alive - held) * yaw_rate * dt,
+        "yaw_commanded": (alive - held) * value[..., 2] * dt,
+        "displacement": (alive * (speed == 0))[..., None] * world_vel * dt,  # while told to stand
+    }
+
+
 # The CPU suite's single-command episodes (evaluation/episodes.py COMMANDS; "change" joins forward and lateral):
 # vx, vy [m/s], yaw rate [rad/s], and whether the start's heading is held (the yaw rate steered to it, as
 # training's heading mode). DAgger's held-out task rollout drives each of its envs with one of them.

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.commands import missed_parts
+from envs.commands import missed_parts, step_sums
 from envs.config import EnvConfig
 from envs.observations import base_quantities
 from evaluation.episodes import HEADING, Episode
@@ -107,22 +107,17 @@ class Tally:
         heading is held); episodes that fell or `ended` stop counting after this step."""
         base = base_quantities(np, qpos, qvel)
         cmd, hold = self.command()
-        speed = np.linalg.norm(cmd[:, :2], axis=1)
-        direction = cmd[:, :2] / np.maximum(speed, 1e-9)[:, None]
         a, acc, dt = self.alive.astype(np.float64), self.acc, self.cfg.ctrl_dt
-        acc["progress"] += a * np.sum(base["lin_vel"][:, :2] * direction, axis=1) * dt
-        acc["commanded"] += a * speed * dt
+        yaw_rate, planar = base["ang_vel"][:, 2], qvel[:, 0:2]  # (free joint: world-frame linear velocity)
+        sums = step_sums(np, base["lin_vel"], yaw_rate, base["yaw"], planar, cmd, hold, HEADING, a, dt)
+        self.displacement += sums.pop("displacement")
+        for k, v in sums.items():
+            acc[k] += v
         acc["lin_err2"] += a * np.sum(np.square(base["lin_vel"][:, :2] - cmd[:, :2]), axis=1)
         acc["yaw_err2"] += a * np.square(base["ang_vel"][:, 2] - yaw_rate_cmd)
         acc["torque"] += a * np.mean(np.abs(torques), axis=1)
         acc["work"] += a * np.sum(np.abs(torques * qvel[:, 6:]), axis=1) * dt
         acc["steps"] += a
-        held = a * hold
-        acc["heading_err"] += held * np.abs(np.arctan2(np.sin(base["yaw"] - HEADING), np.cos(base["yaw"] - HEADING)))
-        acc["held_steps"] += held
-        acc["yaw_turned"] += (a - held) * base["ang_vel"][:, 2] * dt
-        acc["yaw_commanded"] += (a - held) * cmd[:, 2] * dt
-        self.displacement += (a * (speed == 0))[:, None] * qvel[:, 0:2] * dt  # free joint: world-frame velocity
         self.fell |= self.alive & fell
         self.alive &= ~(fell | ended)
         self.step += 1

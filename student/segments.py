@@ -12,7 +12,6 @@ tracked 0.73-0.74 of their "lateral" commands (|vy| > |vx|, mostly diagonal walk
 
 from __future__ import annotations
 
-import flax.struct
 import jax
 import jax.numpy as jnp
 
@@ -23,24 +22,15 @@ from envs.observations import base_quantities
 CLASSES = tuple(commands.SUITE_COMMANDS)
 CLASS_SUCCESS = "task/success_{}"  # per class: the share of the rollout's envs of that class whose episode passed ...
 CLASS_ENVS = "task/envs_{}"  # ... and how many envs ran it
+SUM_KEYS = ("progress", "commanded", "heading_err", "held_steps", "yaw_turned", "yaw_commanded", "displacement")
 
 
-@flax.struct.dataclass
-class Sums:
-    """The running sums of each env's first episode [B] (drift [B, 2]), as evaluation/tally.py keeps them."""
-
-    progress: jax.Array
-    commanded: jax.Array
-    turned: jax.Array
-    asked: jax.Array
-    heading_err: jax.Array
-    held: jax.Array
-    drift: jax.Array
+Sums = dict[str, jax.Array]  # each env's running sums [B] (displacement [B, 2]): envs/commands.py step_sums' keys
 
 
 def zeros(num_envs: int) -> Sums:
     z = jnp.zeros(num_envs)
-    return Sums(progress=z, commanded=z, turned=z, asked=z, heading_err=z, held=z, drift=jnp.zeros((num_envs, 2)))
+    return {k: jnp.zeros((num_envs, 2)) if k == "displacement" else z for k in SUM_KEYS}
 
 
 def classes(num_envs: int) -> jax.Array:
@@ -55,30 +45,27 @@ def commands_for(cfg: CommandConfig, index: jax.Array, yaw: jax.Array) -> comman
 
 def add(sums: Sums, counting: jax.Array, qpos: jax.Array, qvel: jax.Array, cmd: commands.Command, dt: float) -> Sums:
     """One control step of the envs [B] still `counting` under `cmd` (steered: value[..., 2] is the yaw rate asked
-    for), their base moving as qpos / qvel say."""
+    for), their base moving as qpos / qvel say: the suite's own sums (envs/commands.py step_sums)."""
     base = base_quantities(jnp, qpos, qvel)
     a = counting.astype(jnp.float32)
-    planar = cmd.value[..., :2]
-    speed = jnp.linalg.norm(planar, axis=-1)
-    direction = planar / jnp.maximum(speed, 1e-9)[..., None]
-    held = a * cmd.heading_mode.astype(jnp.float32)
-    error = jnp.abs(jnp.arctan2(jnp.sin(base["yaw"] - cmd.heading), jnp.cos(base["yaw"] - cmd.heading)))
-    return Sums(
-        progress=sums.progress + a * jnp.sum(base["lin_vel"][..., :2] * direction, axis=-1) * dt,
-        commanded=sums.commanded + a * speed * dt,
-        turned=sums.turned + (a - held) * base["ang_vel"][..., 2] * dt,
-        asked=sums.asked + (a - held) * cmd.value[..., 2] * dt,
-        heading_err=sums.heading_err + held * error,
-        held=sums.held + held,
-        drift=sums.drift + (a * (speed == 0))[..., None] * qvel[..., 0:2] * dt,  # free joint: world-frame velocity
-    )
+    step = commands.step_sums(
+        jnp, base["lin_vel"], base["ang_vel"][..., 2], base["yaw"], qvel[..., 0:2], cmd.value, cmd.heading_mode,
+        cmd.heading, a, dt,
+    )  # fmt: skip
+    return {k: sums[k] + step[k] for k in SUM_KEYS}
 
 
 def passed(sums: Sums, fell: jax.Array) -> jax.Array:
     """Whether each env's episode [B] tracked its whole command and did not fall (`fell` [B])."""
-    heading_error = jnp.where(sums.held > 0, sums.heading_err / jnp.maximum(sums.held, 1.0), jnp.nan)
+    held = sums["held_steps"]
+    heading_error = jnp.where(held > 0, sums["heading_err"] / jnp.maximum(held, 1.0), jnp.nan)
     missed = commands.missed_parts(
-        sums.progress, sums.commanded, sums.turned, sums.asked, heading_error, jnp.linalg.norm(sums.drift, axis=-1)
+        sums["progress"],
+        sums["commanded"],
+        sums["yaw_turned"],
+        sums["yaw_commanded"],
+        heading_error,
+        jnp.linalg.norm(sums["displacement"], axis=-1),
     )
     return ~(missed[0] | missed[1] | missed[2] | missed[3] | fell)
 

@@ -50,7 +50,7 @@ def test_an_episode_passes_only_where_the_suite_would_count_it() -> None:
     sums = drive(index, lin, yaw, 5.0)
     ok = segments.passed(sums, jnp.zeros(7, bool))
     assert np.asarray(ok).tolist() == [True, False, True, False, True, False, False]
-    np.testing.assert_allclose(np.asarray(sums.progress[:2]), [1.7, 1.5], rtol=1e-4)  # against 2.0 m asked for
+    np.testing.assert_allclose(np.asarray(sums["progress"][:2]), [1.7, 1.5], rtol=1e-4)  # against 2.0 m asked for
     fell = jnp.zeros(7, bool).at[0].set(True)
     assert not bool(segments.passed(sums, fell)[0])  # a fall fails whatever was tracked
 
@@ -60,8 +60,10 @@ def test_steps_of_envs_no_longer_counting_add_nothing() -> None:
     cmd = segments.commands_for(CommandConfig(), jnp.array([0, 0]), jnp.zeros(2))
     qpos, qvel = jnp.zeros((2, 19)).at[:, 3].set(1.0), jnp.ones((2, 18))
     after = segments.add(sums, jnp.array([False, True]), qpos, qvel, cmd, DT)
-    assert float(after.progress[0]) == float(sums.progress[0]) and float(after.commanded[0]) == float(sums.commanded[0])
-    assert float(after.progress[1]) > float(sums.progress[1])
+    assert float(after["progress"][0]) == float(sums["progress"][0]) and float(after["commanded"][0]) == float(
+        sums["commanded"][0]
+    )
+    assert float(after["progress"][1]) > float(sums["progress"][1])
 
 
 def test_class_success_is_the_share_of_each_class_envs_that_passed() -> None:
