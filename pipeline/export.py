@@ -3,9 +3,9 @@ weights (`.npz`, run by evaluation/exported.py's pure-NumPy forward pass), each 
 (envs/contract.py) in the file's metadata and beside it as `<file>.contract.json`.
 
 The torch modules here mirror the flax networks layer for layer (the student's causal dilated convolutions as
-Conv1d with left padding, its stride-2 pair convolutions as Conv1d of stride 2, a GRU encoder as torch's GRU);
-a test checks that the exported
-files give the JAX policy's actions to 1e-5. Inputs are raw observations: normalization is inside.
+Conv1d with left padding, its stride-2 pair convolutions as Conv1d of stride 2, a GRU encoder as flax's GRUCell
+unrolled over the window); a test checks that the exported files give the JAX policy's actions to 1e-5. Inputs
+are raw observations: normalization is inside.
 """
 
 from __future__ import annotations
