@@ -108,6 +108,9 @@ class DaggerConfig:
     """Frames per SGD step."""
     learning_rate: float = 5e-4
     """Adam learning rate (Lee et al.'s student)."""
+    final_lr_fraction: float = 1.0
+    """Cosine decay of the learning rate over the run's SGD steps (all iterations) down to this fraction of
+    learning_rate; 1 keeps it constant."""
     latent_coef: float = 1.0
     """lambda of the latent loss ||z_student - z_teacher||^2."""
     aux_coef: float = 1.0
@@ -212,6 +215,11 @@ def validate(run: StudentRun, env: EnvConfig | None = None) -> StudentRun:
         check(value >= 1, f"dagger.{name}", f"must be a positive integer, got {value}")
     check(d.num_epochs > 0, "dagger.num_epochs", f"must be > 0 (e.g. 4), got {d.num_epochs}")
     check(d.learning_rate > 0, "dagger.learning_rate", f"must be > 0 (e.g. 5e-4), got {d.learning_rate}")
+    check(
+        0 < d.final_lr_fraction <= 1,
+        "dagger.final_lr_fraction",
+        f"must be in (0, 1] (1: constant), got {d.final_lr_fraction}",
+    )
     check(d.student_noise >= 0, "dagger.student_noise", f"must be >= 0, got {d.student_noise}")
     check(d.latent_coef >= 0 and d.proximal_coef >= 0, "dagger.latent_coef", "latent/proximal coefs must be >= 0")
     check(d.aux_coef >= 0, "dagger.aux_coef", f"must be >= 0 (e.g. 1.0), got {d.aux_coef}")

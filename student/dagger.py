@@ -38,7 +38,7 @@ from common.metrics import summarize_rollout
 from envs import observations
 from student import buffer as buffer_lib
 from student import networks, segments
-from student.config import StudentRun
+from student.config import DaggerConfig, StudentRun
 from teacher import Teacher
 
 LOSS_FRAMES = 16384  # frames (drawn with replacement) behind each on-policy and held-out loss
@@ -85,6 +85,14 @@ def check_teacher_matches_env(teacher: Teacher, env_cfg: envs.EnvConfig, path: s
         )
 
 
+def learning_rate(d: DaggerConfig, sgd_steps: int) -> float | optax.Schedule:
+    """dagger.learning_rate, or its cosine decay to final_lr_fraction of it over every iteration's fit (the count
+    lives in the optimizer's state, so it carries across fits and resumes)."""
+    if d.final_lr_fraction >= 1.0:
+        return d.learning_rate
+    return optax.cosine_decay_schedule(d.learning_rate, d.iterations * sgd_steps, alpha=d.final_lr_fraction)
+
+
 def module_labels(weights: dict) -> dict:
     """The student's weights with every leaf replaced by its module's name ("encoder" or "head")."""
     return {"params": {name: jax.tree.map(lambda _, n=name: n, sub) for name, sub in weights["params"].items()}}
@@ -99,14 +107,14 @@ def make_dagger(
     h, proprio = n.history_len, env.obs_sizes["proprio"]
     net = networks.make_network(n, teacher.run.network, env.action_size, env.cfg)
     apply = networks.make_apply(net)
-    optimizer = optax.chain(optax.clip_by_global_norm(d.max_grad_norm), optax.adam(d.learning_rate))
-    if n.freeze_head:  # the head keeps the teacher's weights; only the encoder learns (RMA's second phase)
-        optimizer = optax.multi_transform({"encoder": optimizer, "head": optax.set_to_zero()}, module_labels)
-    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
     n_hold = int(math.ceil(d.holdout_fraction * run.num_envs))
     n_train = run.num_envs - n_hold
     frames_per_iteration = n_train * d.rollout_length
     sgd_steps = max(1, int(math.ceil(d.num_epochs * frames_per_iteration / d.minibatch_size)))
+    optimizer = optax.chain(optax.clip_by_global_norm(d.max_grad_norm), optax.adam(learning_rate(d, sgd_steps)))
+    if n.freeze_head:  # the head keeps the teacher's weights; only the encoder learns (RMA's second phase)
+        optimizer = optax.multi_transform({"encoder": optimizer, "head": optax.set_to_zero()}, module_labels)
+    reset, step = jax.vmap(env.reset), jax.vmap(env.step)
     teacher_infer = teacher.policy_params
     latent_size, aux = teacher.run.network.latent_size, n.aux_targets
 

@@ -8,6 +8,7 @@ import pytest
 
 from common.errors import ConfigError
 from envs import observations
+from student.dagger import learning_rate
 from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, rollout_env_config, validate
 from tests.helpers import smoke_config
 
@@ -39,6 +40,16 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
     assert stairs == dataclasses.replace(uniform, terrain=dataclasses.replace(uniform.terrain, proportions=hard))
 
 
+def test_learning_rate_decays_over_every_iterations_fit_to_its_final_fraction() -> None:
+    assert learning_rate(DaggerConfig(), 10) == DaggerConfig().learning_rate  # constant by default
+    d = DaggerConfig(iterations=3, learning_rate=1e-3, final_lr_fraction=0.1)
+    schedule = learning_rate(d, 10)  # 3 fits x 10 steps
+    rates = [float(schedule(i)) for i in (0, 15, 30, 40)]
+    assert rates[0] == pytest.approx(1e-3)
+    assert rates[1] == pytest.approx(0.55e-3)  # halfway: the cosine's midpoint
+    assert rates[2] == pytest.approx(1e-4) and rates[3] == pytest.approx(1e-4)  # held at the floor
+
+
 @pytest.mark.parametrize(
     "change, field",
     [
@@ -50,6 +61,7 @@ def test_uniform_levels_cover_every_level_without_curriculum() -> None:
         ({"lateral_prob": -0.5}, "dagger.lateral_prob"),
         ({"terrain_proportions": (0.5, 0.5)}, "dagger.terrain_proportions"),
         ({"terrain_proportions": (0, 0, 0, 0, 1, 1, -1)}, "dagger.terrain_proportions"),
+        ({"final_lr_fraction": 0.0}, "dagger.final_lr_fraction"),
     ],
 )
 def test_invalid_student_config_names_the_field(change: dict, field: str) -> None:
