@@ -8,8 +8,8 @@ import pytest
 
 from common.errors import ConfigError
 from envs import observations
-from student.dagger import learning_rate
 from student.config import DaggerConfig, StudentNetworkConfig, StudentRun, beta, rollout_env_config, validate
+from student.dagger import learning_rate
 from tests.helpers import smoke_config
 
 
