@@ -45,7 +45,7 @@ def _twin_job():
 
     cfg = _load(str(ROOT / "checkpoints" / "teacher"))[0]
     episodes = (suite(False, (5,), None, None, ("stairs_up",), "dev") * POLICY_BATCH)[:POLICY_BATCH]
-    return lambda: run_group(cfg, [(zero_policy, episodes)], nominal=False)
+    return lambda: run_group(cfg, zero_policy, episodes, nominal=False)
 
 
 def _policy_job(checkpoint: str, calls: int = 1500):
@@ -102,7 +102,7 @@ def _timed_group(job: tuple) -> tuple[int, float]:
 
     t0 = time.perf_counter()
     _run_group_job(job)
-    return sum(len(eps) for _, eps in job[1]), time.perf_counter() - t0
+    return len(job[2]), time.perf_counter() - t0
 
 
 def group_work(workers: int) -> list[tuple[int, float]]:
@@ -116,7 +116,7 @@ def group_work(workers: int) -> list[tuple[int, float]]:
         cfg, factories = policy_factories(tuple(str(ROOT / "checkpoints" / p) for p in ("teacher", "student", "bc")))
         policies = {name: (f, 0.0) for name, f in factories.items()}
         _, jobs = runner.plan(cfg, policies, suite(split="test"), False, None, workers)  # the default suite
-        return runner.run_jobs(_timed_group, jobs, pool)
+        return pool.map(_timed_group, jobs, chunksize=1) if pool else [_timed_group(j) for j in jobs]
 
 
 def measure(workload: str, procs: int, checkpoint: str, repeats: int) -> list[float]:

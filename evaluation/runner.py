@@ -1,15 +1,15 @@
-"""Episodes in C MuJoCo (the twin): fixed-size lockstep chunks, in this process and on worker processes.
+"""Episodes in C MuJoCo (the twin): fixed-size lockstep chunks, in this process or on worker processes.
 
 A chunk is up to POLICY_BATCH (16) episodes with one policy instance and one policy call per control step, its
 observation batch padded to POLICY_BATCH rows. XLA computes a row of a batched call the same way whatever the
 other rows hold and wherever the row sits, but not for every batch size (a matmul of 1 or 64 rows can differ in
 the last bit from one of 16 or 32, and a walking robot turns that into a different episode), so with the size
 fixed an episode's result depends on the episode alone: not on the suite, its chunk, its group or the worker
-count. A group is up to MAX_CHUNKS (8) chunks, of one policy or of several, stepped in one twin, whose NumPy is
-batched over all its envs (the physics and the twin's NumPy are per env: one env's numbers do not depend on the
-others'). Groups run in this process and on worker processes kept for a whole `train.py eval` (threads scale to
-1.1-1.3x on two cores: the twin's many small numpy operations hold the GIL), each loading a policy once and
-keeping it for every group it runs (each chunk builds its own policy instance).
+count. A group is up to MAX_CHUNKS (8) chunks stepped in one twin, whose NumPy is batched over all its envs (the
+physics and the twin's NumPy are per env: one env's numbers do not depend on the others'). Groups run in this
+process or on a pool of worker processes kept for a whole `train.py eval` (threads scale to 1.1-1.3x on two
+cores: the twin's many small numpy operations hold the GIL), each loading a policy once and keeping it for
+every group it runs.
 """
 
 from __future__ import annotations
@@ -18,9 +18,7 @@ import contextlib
 import math
 import multiprocessing as mp
 import os
-import threading
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -39,19 +37,14 @@ def pad_rows(x: np.ndarray, rows: int) -> np.ndarray:
     return np.concatenate([x, np.repeat(x[-1:], rows - len(x), axis=0)]) if len(x) < rows else x
 
 
-Part = tuple[PolicyFactory, Sequence[Episode]]  # a policy and episodes it runs
-
-
 def run_group(
-    cfg: EnvConfig, parts: Sequence[Part], nominal: bool, latency_s: float = 0.0
-) -> list[list[EpisodeResult]]:
-    """The episodes of every part (a policy factory and its episodes) in lockstep in one twin, in chunks of
-    POLICY_BATCH: each chunk has its own policy (built by its part's factory) and one call per control step on
-    its rows, padded, until its last episode ends. Results per part, in the order of its episodes."""
+    cfg: EnvConfig, factory: PolicyFactory, episodes: Sequence[Episode], nominal: bool, latency_s: float = 0.0
+) -> list[EpisodeResult]:
+    """Episodes in lockstep in one twin, in chunks of POLICY_BATCH: each chunk has its own policy (built by
+    `factory`) and one call per control step on its rows, padded, until its last episode ends."""
     from envs.twin import MujocoTwin
 
     cfg = nominal_config(cfg) if nominal else cfg
-    episodes = [ep for _, eps in parts for ep in eps]
     n = len(episodes)
     twin = MujocoTwin(cfg, n, latency_s)
     heights = np.stack([episode_map(cfg, ep) for ep in episodes])
@@ -66,12 +59,8 @@ def run_group(
         heading=np.array([h for _, h in first_commands]),
     )
     changes = _command_changes(cfg, episodes)
-    chunks, policies, begin = [], [], 0
-    for factory, eps in parts:
-        for i in range(begin, begin + len(eps), POLICY_BATCH):
-            chunks.append(slice(i, min(i + POLICY_BATCH, begin + len(eps))))
-            policies.append(factory())
-        begin += len(eps)
+    chunks = [slice(i, min(i + POLICY_BATCH, n)) for i in range(0, n, POLICY_BATCH)]
+    policies = [factory() for _ in chunks]
     first = np.ones(n, bool)
     actions = np.zeros((n, twin.last_action.shape[1]), np.float32)
     pushes = Pushes(cfg, [identity_seed(ep, "pushes") for ep in episodes], enabled=not nominal)
@@ -89,12 +78,7 @@ def run_group(
         tally.add(info.qpos, info.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
         if not tally.alive.any():
             break
-    results, begin = tally.results(), 0
-    out_parts = []
-    for _, eps in parts:
-        out_parts.append(results[begin : begin + len(eps)])
-        begin += len(eps)
-    return out_parts
+    return tally.results()
 
 
 def _command_changes(cfg: EnvConfig, episodes: Sequence[Episode]) -> dict[int, list[tuple[int, np.ndarray, float]]]:
@@ -135,73 +119,27 @@ class Pushes:
                 twin.set_push(i, np.zeros(3))
 
 
-def _run_group_job(job: tuple) -> list[list[EpisodeResult]]:
-    """A worker process's task: one group (each chunk's policy built by its part's factory, from the process's
-    cache of loaded checkpoints)."""
-    cfg, parts, nominal, latency_s = job
-    return run_group(cfg, parts, nominal, latency_s)
-
-
-@dataclass(frozen=True)
-class Workers:
-    """worker_pool's workers: `processes` worker processes beside this process, which runs groups too."""
-
-    pool: Any  # a multiprocessing pool of `processes` processes
-    processes: int
+def _run_group_job(job: tuple) -> list[EpisodeResult]:
+    """A worker process's task: one group (each chunk's policy built by the factory, from the process's cache of
+    loaded checkpoints)."""
+    cfg, factory, group, nominal, latency_s = job
+    return run_group(cfg, factory, group, nominal, latency_s)
 
 
 @contextlib.contextmanager
-def worker_pool(workers: int | None, warm_up: Callable[[], None] | None = None) -> Iterator[Workers | None]:
-    """`workers` workers (None or 0: one per core) kept for every run_episodes call inside the block: this process
-    and `workers - 1` worker processes, whose start-up (imports, loading and compiling a policy) is paid once per
-    run, not once per policy or group. This process is one of them because it has imported and loaded all a group
-    needs already, where a process of its own would do it all again. One worker is no pool: the groups run in
-    this process alone. `warm_up` (a module-level function) runs in each worker process as it starts, e.g. the
-    policies' imports, while this process goes on (loading the checkpoints)."""
+def worker_pool(workers: int | None, warm_up: Callable[[], None] | None = None) -> Iterator[Any]:
+    """`workers` processes (None or 0: one per core) kept for every run_episodes call inside the block: their
+    start-up (imports, loading and compiling a policy) is paid once per run, not once per policy or group. One
+    worker is no pool: the groups run in this process. `warm_up` (a module-level function) runs in each worker as
+    it starts, e.g. the policies' imports, while this process goes on (loading the checkpoints)."""
     n = workers or os.cpu_count() or 1
     if n == 1:
         yield None
         return
     os.environ.setdefault("JAX_PLATFORMS", "cpu")  # inherited by the workers (a GPU would be shared by all)
     # spawn, not fork: a forked JAX runtime can deadlock.
-    with mp.get_context("spawn").Pool(n - 1, initializer=warm_up) as pool:
-        yield Workers(pool, n - 1)
-
-
-def run_jobs(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: Workers | None) -> list[Any]:
-    """fn(job) for every job, results in order: this process and each worker process take the next job as they
-    become free. (By hand: multiprocessing's pools cannot count the calling process among their workers.) A
-    thread per worker process waits on its job (with the GIL released) while this thread runs its own."""
-    if workers is None or len(jobs) < 2:
-        return [fn(job) for job in jobs]
-    results: list[Any] = [None] * len(jobs)
-    errors: list[BaseException] = []
-    lock, queue = threading.Lock(), iter(range(len(jobs)))
-
-    def take() -> int | None:
-        with lock:
-            return None if errors else next(queue, None)
-
-    def feed() -> None:
-        try:
-            while (k := take()) is not None:
-                results[k] = workers.pool.apply(fn, (jobs[k],))
-        except BaseException as e:  # (re-raised in this thread below)
-            errors.append(e)
-
-    threads = [threading.Thread(target=feed, daemon=True) for _ in range(workers.processes)]
-    for t in threads:
-        t.start()
-    try:
-        while (k := take()) is not None:
-            results[k] = fn(jobs[k])
-    except BaseException as e:
-        errors.append(e)
-    for t in threads:
-        t.join()
-    if errors:
-        raise errors[0]
-    return results
+    with mp.get_context("spawn").Pool(n, initializer=warm_up) as pool:
+        yield pool
 
 
 def worker_count(requested: int, policies: int, episodes: int) -> int:
@@ -223,13 +161,11 @@ def run_episodes(
 
 
 def chunks_for(chunks: int, workers: int) -> int:
-    """Policy chunks per group: as few groups as MAX_CHUNKS allows, a multiple of the worker count (each worker
-    gets as many). A twin's batched NumPy costs much the same for 16 envs as for 128 and every group builds
-    its twin, maps and policies afresh (the shipped trio's default suite, one worker: 70 episodes a policy as one
-    group 35.7 s, as groups of 48 and 22 42.2 s), and a group may hold several policies' chunks, so groups of
-    equal make-up keep the workers' loads equal without more groups than workers."""
-    groups = max(workers, 1) * -(-chunks // (max(workers, 1) * MAX_CHUNKS))
-    return max(1, -(-chunks // groups))
+    """Policy chunks per group: as many as keep two groups per worker, at most MAX_CHUNKS. A twin's batched
+    NumPy costs much the same for 16 envs as for 128 (the shipped student, one process: three groups of 16
+    episodes 8.4-9.6 s, one of 48 7.4-8.5 s; two of 64 14.8-17.0 s, one of 128 13.9-14.0 s), but too few groups
+    leave a worker idle at the end."""
+    return max(1, min(MAX_CHUNKS, chunks // (2 * max(workers, 1))))
 
 
 def run_policies(
@@ -242,22 +178,20 @@ def run_policies(
     workers: int = 1,
 ) -> dict[str, list[EpisodeResult]]:
     """Every episode under every named (policy factory, latency [s]), in groups of `chunks_per_group` policy
-    chunks (default: `chunks_for` the run's chunks and the number of `workers`), in this process or on `pool`
-    (worker_pool: all groups in one queue); each policy's results in the order of `episodes`.
+    chunks (default: `chunks_for` the suite and the number of `workers`), in this process or on `pool`
+    (worker_pool: all policies' groups in one queue, so no worker waits for another policy to end); each policy's
+    results in the order of `episodes`.
 
     A chunk's policy is called until its longest episode ends, so episodes of one command class (of similar length:
-    `stand` and `turning` never reach the map's edge) are chunked together, the longest first, and a group holds
-    the chunks of the same stretch of that order for every policy of one latency (one twin has one delay), so
-    that groups cost alike and the workers finish together. Chunking and grouping change no result (see the
-    module docstring)."""
-    workers = max(workers, pool.processes + 1 if pool is not None else 1)
+    `stand` and `turning` never reach the map's edge) are chunked together, the longest first so that the workers
+    finish together. Chunking and grouping change no result (see the module docstring)."""
     tasks, jobs = plan(cfg, policies, episodes, nominal, chunks_per_group, workers)
-    parts = run_jobs(_run_group_job, jobs, pool)
+    use_pool = pool is not None and len(jobs) > 1
+    parts = pool.map(_run_group_job, jobs, chunksize=1) if use_pool else map(_run_group_job, jobs)
     results: dict[str, list[EpisodeResult | None]] = {name: [None] * len(episodes) for name in policies}
-    for task, part_results in zip(tasks, parts):
-        for (name, indices), rs in zip(task, part_results):
-            for i, r in zip(indices, rs):
-                results[name][i] = r
+    for (name, group), part in zip(tasks, parts):
+        for i, r in zip(group, part):
+            results[name][i] = r
     return results  # type: ignore[return-value]
 
 
@@ -268,30 +202,15 @@ def plan(
     nominal: bool,
     chunks_per_group: int | None,
     workers: int,
-) -> tuple[list[list[tuple[str, list[int]]]], list[tuple]]:
-    """run_policies' groups: per task its parts, (policy name, indices into `episodes`) of one chunk each, and each
-    task's job for _run_group_job; the groups of the longest episodes first."""
+) -> tuple[list[tuple[str, list[int]]], list[tuple]]:
+    """run_policies' groups: (policy name, indices into `episodes`) per task, and each task's job for
+    _run_group_job, the longest groups of every policy first."""
     order = sorted(range(len(episodes)), key=lambda i: (-_expected_length(episodes[i]), i))
-    positions = [order[i : i + POLICY_BATCH] for i in range(0, len(order), POLICY_BATCH)]
-    by_latency: dict[float, list[tuple[int, str]]] = {}
-    for k in range(len(positions)):  # the longest chunks of every policy first
-        for name, (_, latency_s) in policies.items():
-            by_latency.setdefault(latency_s, []).append((k, name))
-    size = chunks_per_group or chunks_for(len(positions) * len(policies), workers)
-    deal = max(1, workers)  # a stretch of `deal` groups' chunks is dealt out to them in turn
-    groups = [
-        (latency_s, stretch[j::deal])
-        for latency_s, chunks in by_latency.items()
-        for i in range(0, len(chunks), size * deal)
-        for stretch in [chunks[i : i + size * deal]]
-        for j in range(min(deal, len(stretch)))
-    ]
-    groups.sort(key=lambda g: g[1][0][0])  # (stable: latencies in their order within a stretch)
-    tasks = [[(name, positions[k]) for k, name in chunks] for _, chunks in groups]
-    jobs = [
-        (cfg, [(policies[name][0], [episodes[i] for i in indices]) for name, indices in task], nominal, latency_s)
-        for (latency_s, _), task in zip(groups, tasks)
-    ]
+    chunks = -(-len(order) // POLICY_BATCH)
+    size = POLICY_BATCH * (chunks_per_group or chunks_for(chunks * len(policies), workers))
+    groups = [order[i : i + size] for i in range(0, len(order), size)]
+    tasks = [(name, group) for group in groups for name in policies]
+    jobs = [(cfg, policies[name][0], [episodes[i] for i in group], nominal, policies[name][1]) for name, group in tasks]
     return tasks, jobs
 
 

@@ -13,7 +13,7 @@ import envs
 from evaluation import episodes, stats
 from evaluation.policy import zero_policy
 from evaluation.run import EvalRun, episodes_for
-from evaluation.runner import plan, run_episodes, run_policies, worker_pool
+from evaluation.runner import run_episodes, worker_pool
 from tests.helpers import smoke_config
 
 pytestmark = pytest.mark.slow
@@ -88,9 +88,9 @@ def same(result: object) -> str:
 
 
 def test_an_episode_is_the_same_alone_in_a_full_batch_and_on_any_worker_count(dummy_teacher: pathlib.Path) -> None:
-    """A JAX policy (the dummy teacher) on 34 episodes: two groups, one in this process and one on a worker
-    process, the same episodes in this process as three groups of a chunk each, all three chunks in one twin, and
-    episode 33 (the last chunk's) and episode 5 each run alone give identical results."""
+    """A JAX policy (the dummy teacher) on 34 episodes: three groups on two worker processes, the same episodes in
+    this process, all three chunks in one twin, and episode 33 (the last chunk's) and episode 5 each run alone give
+    identical results."""
     from pipeline.policies import policy_factories
 
     env_cfg, factories = policy_factories((str(dummy_teacher),))
@@ -106,39 +106,6 @@ def test_an_episode_is_the_same_alone_in_a_full_batch_and_on_any_worker_count(du
         (alone,) = run_episodes(env_cfg, factory, [eps[k]])
         assert same(alone) == same(two[k]), k
     assert len({r.progress for r in two}) == len(two)  # the episodes differ from one another (a mix-up would show)
-
-
-def test_policies_sharing_a_twin_give_what_each_gives_alone(dummy_teacher: pathlib.Path) -> None:
-    """Groups that mix two policies' chunks (and the standing policy's) give each episode the result it has under
-    its own policy alone."""
-    from pipeline.policies import policy_factories
-
-    env_cfg, factories = policy_factories((str(dummy_teacher),))
-    (factory,) = factories.values()
-    eps = episodes.suite(levels=(0, 9), seeds=1, terrains=("flat", "stairs_up"), commands=("forward", "stand"))
-    alone = {"teacher": run_episodes(env_cfg, factory, eps), "zero": run_episodes(env_cfg, zero_policy, eps)}
-    policies = {"teacher": (factory, 0.0), "zero": (zero_policy, 0.0)}
-    mixed = run_policies(env_cfg, policies, eps, chunks_per_group=2)
-    for name, results in alone.items():
-        assert [same(r) for r in mixed[name]] == [same(r) for r in results], name
-
-
-def test_groups_cover_every_chunk_once_and_share_the_work_evenly() -> None:
-    """The plan of the default suite for three policies on two workers: every (policy, episode) once, two groups
-    of much the same size, each holding every policy; a latency gets twins of its own."""
-    eps = episodes.suite(split="test")  # 70 episodes: 5 chunks a policy
-    policies = {name: (zero_policy, 0.0) for name in ("a", "b", "c")}
-    tasks, jobs = plan(cfg(), policies, eps, False, None, workers=2)
-    assert len(tasks) == 2
-    sizes = [sum(len(indices) for _, indices in task) for task in tasks]
-    assert sum(sizes) == 3 * len(eps) and max(sizes) - min(sizes) <= 16
-    assert all({name for name, _ in task} == set(policies) for task in tasks)
-    seen = sorted((name, i) for task in tasks for name, indices in task for i in indices)
-    assert seen == sorted((name, i) for name in policies for i in range(len(eps)))
-    delayed = {"a": (zero_policy, 0.0), "a @20ms": (zero_policy, 0.02)}
-    tasks, jobs = plan(cfg(), delayed, eps, False, None, workers=2)
-    for task, job in zip(tasks, jobs):
-        assert {name for name, _ in task} == {"a" if job[3] == 0.0 else "a @20ms"}
 
 
 def test_latency_delays_actions_and_observations() -> None:
