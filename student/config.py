@@ -27,8 +27,9 @@ class StudentNetworkConfig:
     student, as rsl_rl's, whose memory is the window: training, DAgger and evaluation keep one interface)."""
     history_len: int = 50
     """Proprio frames in the window (50 = 1 s at 50 Hz; up to 100 = 2 s, Lee et al.'s deployed length)."""
-    channels: int = 32
-    """Channels of every temporal conv layer."""
+    channels: int = 128
+    """Channels of every temporal conv layer. 32 underfits (after 15 DAgger iterations held-out loss 12.8, no
+    higher than the training loss, 13.9); 128 reaches 10.3 and walks better (benchmarks/RESULTS.md)."""
     kernel: int = 5
     """Temporal kernel size (Lee et al.: 5)."""
     dilations: tuple[int, ...] = (1, 2, 4)
