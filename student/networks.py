@@ -46,6 +46,15 @@ class CausalConv(nn.Module):
         return sum(taps) + b
 
 
+def frames_side_by_side(x: jax.Array, step: int) -> jax.Array:
+    """[..., T, C] -> [..., T // step, step * C]: each row the next `step` frames, oldest first (what a reshape
+    gives, without one). By hand because XLA:CPU emits the elementwise fusion that feeds a reshaped layout (the
+    ELU before it) as a scalar loop: the 128-channel student's 16-row call took 5.1 ms with reshapes and 2.9 ms
+    with this copy, with bit-identical outputs (benchmarks/RESULTS.md)."""
+    n = x.shape[-2] // step
+    return jnp.concatenate([x[..., i : n * step : step, :] for i in range(step)], axis=-1)
+
+
 class PairConv(nn.Module):
     """Kernel-2, stride-2 convolution over axis -2 (`nn.Conv(features, (2,), strides=(2,), padding="VALID")`),
     as one matmul over adjacent pairs of frames (see CausalConv for why)."""
@@ -56,9 +65,7 @@ class PairConv(nn.Module):
     def __call__(self, x: jax.Array) -> jax.Array:
         w = self.param("kernel", nn.initializers.lecun_normal(), (2, x.shape[-1], self.features))
         b = self.param("bias", nn.initializers.zeros, (self.features,))
-        pairs = x.shape[-2] // 2
-        x = x[..., : 2 * pairs, :].reshape((*x.shape[:-2], pairs, 2 * x.shape[-1]))
-        return x @ w.reshape(-1, self.features) + b
+        return frames_side_by_side(x, 2) @ w.reshape(-1, self.features) + b
 
 
 class TCNEncoder(nn.Module):
@@ -78,7 +85,7 @@ class TCNEncoder(nn.Module):
             if x.shape[-2] >= 2:
                 x = nn.elu(PairConv(c.channels, name=f"Conv_{n}")(x))
                 n += 1
-        x = x.reshape((*x.shape[:-2], -1))
+        x = frames_side_by_side(x, x.shape[-2])[..., 0, :]  # [..., T * C], oldest frame first
         return nn.Dense(self.latent_size)(nn.elu(nn.Dense(128)(x)))
 
 

@@ -42,6 +42,16 @@ def test_tcn_equals_the_nn_conv_reference(history_len: int) -> None:
     np.testing.assert_allclose(ours.apply(params, x), ref.apply(params, x), rtol=1e-4, atol=1e-5)
 
 
+@pytest.mark.parametrize(("frames", "step"), [(50, 2), (13, 2), (6, 6), (25, 2)])
+def test_frames_side_by_side_is_the_reshape_it_replaces(frames: int, step: int) -> None:
+    """The copy the TCN uses instead of a reshape (student/networks.py frames_side_by_side) holds the same values in
+    the same order, the newest frame dropped where `frames` is not a multiple of `step`, as the reshape did."""
+    x = jax.random.normal(jax.random.PRNGKey(0), (3, 2, frames, 8))
+    n = frames // step
+    want = x[..., : n * step, :].reshape((3, 2, n, step * 8))
+    np.testing.assert_array_equal(networks.frames_side_by_side(x, step), want)
+
+
 def test_tcn_gradient_steps_inside_scan_have_no_convolution_op() -> None:
     """The TCN is written as matmuls (student/networks.py CausalConv) because XLA:CPU compiles a convolution
     inside a loop to a naive kernel, ~1000x slower; the program a fit runs must hold no convolution."""
