@@ -49,8 +49,8 @@ class CausalConv(nn.Module):
 def frames_side_by_side(x: jax.Array, step: int) -> jax.Array:
     """[..., T, C] -> [..., T // step, step * C]: each row the next `step` frames, oldest first (what a reshape
     gives, without one). By hand because XLA:CPU emits the elementwise fusion that feeds a reshaped layout (the
-    ELU before it) as a scalar loop: the 128-channel student's 16-row call took 5.1 ms with reshapes and 2.9 ms
-    with this copy, with bit-identical outputs (benchmarks/RESULTS.md)."""
+    ELU before it) as a scalar loop: the 128-channel student's 16-row call took 4.1-5.2 ms with reshapes and
+    2.4-2.7 ms with this copy, with bit-identical outputs (benchmarks/RESULTS.md)."""
     n = x.shape[-2] // step
     return jnp.concatenate([x[..., i : n * step : step, :] for i in range(step)], axis=-1)
 
