@@ -46,7 +46,8 @@ mode=$1
 minutes=$2
 # WHEELS_INSTALLED=1: the caller has sourced it already (two modes run side by side must not reinstall under each other)
 [ -n "${WHEELS_INSTALLED:-}" ] || source .whl/install-on-gpu.sh || exit 1
-export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_FLAGS=--xla_gpu_triton_gemm_any=true
+# XLA_EXTRA: more XLA flags, e.g. --xla_gpu_autotune_level=0 (no GEMM autotuning: less compiling)
+export XLA_PYTHON_CLIENT_PREALLOCATE=false XLA_FLAGS="--xla_gpu_triton_gemm_any=true ${XLA_EXTRA:-}"
 if [ -n "${CACHE:-}" ]; then
   # CACHE=1: later runs of this call (or of a later call on the same warm machine) reuse the programs the
   # first one compiled (JAX's persistent cache; on the 2-core CPU a second `train.py student --smoke` compiled
