@@ -165,5 +165,5 @@ class TeacherEvalPolicy:
         import numpy as np
 
         # (a NumPy array straight into the jitted function: jnp.asarray first dispatched an op of its own, 0.23 of
-        # the 0.84 ms a 16-row call took on the 2-core CPU)
+        # the 0.63 ms a 16-row call took in the twin's loop, cProfile on the 2-core CPU)
         return np.asarray(self.teacher.policy(np.asarray(obs["privileged"], np.float32)))
