@@ -106,9 +106,10 @@ class CurriculumConfig:
     rule: CurriculumRule = "distance"
     """`distance`: legged_gym's rule above, whatever the command, so an env told to turn in place or to walk slowly
     sideways never moves up and the hard levels hold mostly forward walkers. `command`: every command class climbs
-    by doing what it was told: up when the episode ends without a fall having covered promote_fraction of its
-    commanded distance (capped at promote_distance; nothing for turning in place or standing), down on a fall or
-    under demote_fraction of it."""
+    by doing what it was told, judged as the CPU suite judges it: up when the episode ends without a fall, its
+    commanded turn tracked and promote_fraction of its commanded distance (capped at promote_distance) covered
+    along the command (a walking turn's path, not its distance from the start: it circles), down on a fall or
+    under demote_fraction of that distance (envs/curriculum.py)."""
     promote_fraction: float = 0.8
     """The `command` rule's share of the commanded distance that moves an env up."""
 

@@ -40,6 +40,8 @@ class State:
     info: dict[str, Any]
 
 
+# What the `command` curriculum rule judges an episode by, summed over it (envs/commands.py step_sums' keys)
+COMMAND_SUMS = ("progress", "yaw_turned", "yaw_commanded")
 EPISODE_METRICS = ("episode/return", "episode/length_s", "episode/distance", "episode/fell", "episode/level")
 
 
@@ -226,6 +228,7 @@ class Go1Env:
             "next_push": self._push_interval(k_push),
             "start_xy": qpos[0:2],
             "cmd_speed_sum": jnp.float32(0.0),
+            **{k: jnp.float32(0.0) for k in COMMAND_SUMS},  # (the `command` curriculum rule's)
             "episode_return": jnp.float32(0.0),
         }
         if self._delays is not None:
@@ -308,6 +311,11 @@ class Go1Env:
         )
         reward, terms = rewards.compute(quantities, cfg.rewards, cfg.ctrl_dt)
         reward = jnp.where(jnp.isfinite(reward), reward, 0.0)
+        tracked = commands_lib.step_sums(
+            jnp, base["lin_vel"], base["ang_vel"][2], base["yaw"], qvel[0:2], cmd.value, cmd.heading_mode,
+            cmd.heading, 1.0, cfg.ctrl_dt,
+        )  # fmt: skip
+        sums = {k: info[k] + tracked[k] for k in COMMAND_SUMS}  # the episode's, as the CPU suite scores it
 
         # NEXT COMMAND (resampled on schedule, steered to its heading)
         resample = steps % int(round(cfg.commands.resample_s / cfg.ctrl_dt)) == 0
@@ -333,6 +341,7 @@ class Go1Env:
             "push_end": push_end,
             "next_push": next_push,
             "cmd_speed_sum": cmd_speed_sum,
+            **sums,
             "episode_return": episode_return,
         }
 
@@ -346,6 +355,9 @@ class Go1Env:
             cmd_speed_sum / steps,
             cfg.episode_s,
             fell,
+            progress=sums["progress"],
+            turned=sums["yaw_turned"],
+            asked=sums["yaw_commanded"],
         )
         qpos0, qvel0, fresh_info, fresh_obs = self._new_episode(k_reset, info["terrain_type"], level)
         select = lambda new, old: jnp.where(done, new, old)  # noqa: E731

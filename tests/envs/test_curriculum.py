@@ -71,6 +71,24 @@ def test_the_command_rule_judges_each_episode_against_its_own_command() -> None:
     assert level_after(4, 0.1, speed=0.0, cfg=cmd, fell=True) == 3
 
 
+def test_the_command_rule_measures_progress_along_the_command_and_the_turn() -> None:
+    cmd = dataclasses.replace(CFG, rule="command", promote_fraction=0.8)
+
+    def after(progress: float, turned: float, asked: float, distance: float = 1.0) -> int:
+        args = (jnp.int32(4), 10, jnp.float32(distance), jnp.float32(0.5), 20.0, jnp.bool_(False))
+        return int(curriculum.next_level(cmd, KEY, *args, jnp.float32(progress), jnp.float32(turned), asked))
+
+    # a walking turn (0.5 m/s, 0.5 rad/s) circles 1 m from its start: 9.5 m along its path and 9.5 of its 10 rad
+    # climb; legged_gym's distance rule demotes the same episode (1 m from the start, under half of 3 m)
+    assert after(9.5, 9.5, 10.0) == 5
+    assert level_after(4, 1.0) == 3
+    assert after(9.5, 5.0, 10.0) == 4  # walked but did not turn: stays
+    assert after(1.0, 10.0, 10.0) == 3  # turned on the spot instead of walking: down
+    # a near-zero turn (0.01 rad/s: 0.2 rad in 20 s) is judged as a held heading (within 0.3 rad)
+    assert after(9.5, 0.0, 0.2) == 5
+    assert after(9.5, 0.6, 0.2) == 4
+
+
 def test_an_unknown_rule_is_a_config_error() -> None:
     from common.errors import ConfigError
     from envs.config import EnvConfig, validate
@@ -103,4 +121,31 @@ def test_env_applies_the_rule_at_episode_end(rollout: dict) -> None:
             else:
                 assert new in (old, max(old - 1, 0))
             checked += 1
+    assert checked > 0
+
+
+@pytest.mark.slow
+def test_env_sums_each_episode_as_the_suite_scores_it(env: object, rollout: dict) -> None:
+    """The `command` rule's sums grow each step by what the suite's step_sums give for the step's state and command
+    (and start from zero with every episode)."""
+    from envs.commands import step_sums
+    from envs.go1_env import COMMAND_SUMS
+    from envs.observations import base_quantities
+
+    dt = env.cfg.ctrl_dt
+    checked = 0
+    for prev, state in zip(rollout["states"][:-1], rollout["states"][1:]):
+        qpos, qvel = np.asarray(state.data.qpos, np.float64), np.asarray(state.data.qvel, np.float64)
+        base = base_quantities(np, qpos, qvel)
+        cmd = prev.info["command"]
+        value, hold, heading = (np.asarray(x, np.float64) for x in (cmd.value, cmd.heading_mode, cmd.heading))
+        want = step_sums(
+            np, base["lin_vel"], base["ang_vel"][:, 2], base["yaw"], qvel[:, 0:2], value, hold, heading, 1.0, dt
+        )
+        going = np.asarray(state.done) == 0
+        for k in COMMAND_SUMS:
+            grew = np.asarray(state.info[k]) - np.asarray(prev.info[k])
+            np.testing.assert_allclose(grew[going], want[k][going], atol=1e-4)
+            assert np.all(np.asarray(state.info[k])[~going] == 0.0)  # (a fresh episode's)
+        checked += int(going.sum())
     assert checked > 0
