@@ -8,6 +8,7 @@
 #   teacher MINUTES  train a new teacher for MINUTES wall-clock minutes (no benchmark first), bringing back one file,
 #                    $OUT/teacher.tar: LATEST, the newest checkpoint (resume state included) and metrics.csv
 #   resume MINUTES   continue the teacher run carried in .carry/run (teacher.tar unpacked) for MINUTES minutes
+#                    (both: EVAL scores the new checkpoint against EVAL_WITH on this machine's CPUs, see below)
 #   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
 #                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
@@ -205,5 +206,15 @@ python3 train.py teacher --run-dir $run --max-minutes "$minutes" --checkpoint-ev
 # One file, $OUT/teacher.tar (LATEST, the newest checkpoint with its resume state, metrics.csv): a call brings back at
 # most 8 files, and a checkpoint's five beside another mode's output went over that (its params were lost). Unpack it
 # into .carry/run to resume, or take its checkpoint folder as a TEACHER.
-(cd $run && tar cf "$OUT/teacher.tar" LATEST "$(cat LATEST)" metrics.csv)
+# EVAL="--full --split dev": then the CPU suite of the newest checkpoint beside EVAL_WITH (default
+# checkpoints/teacher) on this machine's cores (as in finetune mode: for tuning only), its suite.json in the tar as
+# eval/; $run/BETTER is written when the new teacher's success beats EVAL_WITH's, for the rest of the call to branch on
+newest=$run/$(cat $run/LATEST)
+if [ -n "${EVAL:-}" ]; then
+  host_eval $run/eval "$newest" "${EVAL_WITH:-checkpoints/teacher}"
+  python3 -c "import json, sys; t = [r['success_rate'] for r in json.load(open(sys.argv[1]))['totals']]
+sys.exit(0 if len(t) == 2 and t[0] > t[1] else 1)" $run/eval/suite.json 2>/dev/null && echo "$newest" > $run/BETTER
+  echo "BETTER: $(cat $run/BETTER 2>/dev/null || echo no)" | tee -a "$log"
+fi
+(cd $run && tar cf "$OUT/teacher.tar" LATEST "$(cat LATEST)" metrics.csv $(ls -d eval/suite.json 2>/dev/null))
 tar tvf "$OUT/teacher.tar" | tee -a "$log"
