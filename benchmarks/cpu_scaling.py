@@ -81,10 +81,7 @@ def _python_job(n: int = 20_000_000):
 
 
 def _worker(workload: str, checkpoint: str, barrier, repeats: int, queue) -> None:
-    os.environ.setdefault("JAX_PLATFORMS", "cpu")
-    from common import xla_cpu
-
-    xla_cpu.use_classic_cpu_emitters()  # as train.py's eval workers
+    os.environ.setdefault("JAX_PLATFORMS", "cpu")  # (XLA's default emitters, as train.py's eval workers)
     job = {"twin": _twin_job, "policy": lambda: _policy_job(checkpoint), "python": _python_job}[workload]()
     job()  # warm-up: compiling, first-touch allocations
     times = []
@@ -142,9 +139,6 @@ def main() -> None:
     parser.add_argument("--groups", action="store_true", help="also time the default suite's groups (see above)")
     args = parser.parse_args()
     os.environ.setdefault("JAX_PLATFORMS", "cpu")  # (inherited by the processes this starts)
-    from common import xla_cpu
-
-    xla_cpu.use_classic_cpu_emitters()  # as train.py
     print(f"{os.cpu_count()} cores\n| workload | processes | s per run (each process) | speed-up |\n|---|---|---|---|")
     for workload in args.workloads:
         alone = None

@@ -27,7 +27,7 @@ class CommandConfig:
     yaw_rate: tuple[float, float] = (-1.0, 1.0)
     """Yaw-rate command range [rad/s] (also the clip of heading-mode yaw rates)."""
     heading_prob: float = 0.8
-    """Probability that an episode uses a heading target (yaw rate = 0.5 * heading error, clipped) instead of
+    """Probability that a command (each draw) uses a heading target (yaw rate = 0.5 * heading error, clipped) instead of
     a constant yaw rate; headings keep paths straight, so the robot crosses its terrain (legged_gym default)."""
     lateral_prob: float = 0.0
     """Probability that a sampled command is a pure sidestep (vx = 0; vy, yaw rate and heading as drawn): more

@@ -113,14 +113,21 @@ def with_priorities(saved: dict[str, Any]) -> dict[str, Any]:
     return saved
 
 
-def load(cfg: StudentRun, run_dir: pathlib.Path, env: envs.Go1Env, fresh: Resumed) -> Resumed:
-    """The state saved in run_dir, read against the shapes of a fresh run's state (`fresh`)."""
+def read_meta(cfg: StudentRun, run_dir: pathlib.Path) -> dict[str, Any]:
+    """run_dir's resume.json, its saved config checked against `cfg` (check_config): what a resumed run reads
+    before it compiles anything, so that a wrong flag is an error at once."""
     meta_path = run_dir / "resume.json"
     if not meta_path.is_file():
         raise SystemExit(f"--resume: no resume.json in {run_dir}; start without --resume")
     meta = json.loads(meta_path.read_text())
     saved_run = upgrade_run(meta["config"], meta.get("format_version", 1))
     check_config(cfg, configio.from_dict(StudentRun, saved_run, "resume.json config"), run_dir)
+    return meta
+
+
+def load(run_dir: pathlib.Path, meta: dict[str, Any], env: envs.Go1Env, fresh: Resumed) -> Resumed:
+    """The state saved in run_dir (`meta`: its read_meta), read against the shapes of a fresh run's state
+    (`fresh`)."""
     template = _payload(
         fresh.fit, fresh.rollout, fresh.data, fresh.holdout, jax.random.PRNGKey(0), env, meta["buffer_saved"]
     )

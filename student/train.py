@@ -206,6 +206,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     if not cfg.resume:
         io.require_new_run(pathlib.Path(cfg.run_dir), ("resume.json", "iterate_*"))
     run_dir = io.make_run_dir(cfg.run_dir)
+    meta = resume.read_meta(cfg, run_dir) if cfg.resume else None  # (before anything compiles)
     sharding.initialize(cfg.distributed)
     devices, writer = sharding.device_count(cfg.devices, cfg.num_envs), sharding.is_writer()
     env = envs.Go1Env(rollout_env_config(teacher.run.env, d))
@@ -223,9 +224,9 @@ def run(cfg: StudentRun) -> dict[str, Any]:
     regret_sets: list[buffer_lib.Buffer] = []
     pending: list[tuple[int, networks.StudentParams]] = []  # (row index, params) of iterates not yet scored
     start = 1
-    if cfg.resume:
+    if meta is not None:  # (--resume)
         fresh = resume.Resumed(0, fs, rs, data, holdout, key, rows, regret_sets)
-        state = resume.load(cfg, run_dir, env, fresh)
+        state = resume.load(run_dir, meta, env, fresh)
         start = state.iteration + 1
         fs, rs, data, holdout = progs.place(
             state.fit, state.rollout, state.data, state.holdout

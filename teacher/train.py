@@ -84,12 +84,29 @@ def jitted(init: Callable, update: Callable, num_envs: int, devices: int) -> tup
     return init_jit, update_jit, lambda t, e: (jax.device_put(t, ts_s), jax.device_put(e, es_s))
 
 
+def resume_point(run_dir: pathlib.Path, cfg: TeacherRun) -> pathlib.Path:
+    """The checkpoint a --resume run goes on from: the newest, whose saved config must equal `cfg` but for
+    RESUMABLE_CHANGES (else a one-line error naming the fields)."""
+    ckpt = io.latest(run_dir)
+    if ckpt is None:
+        raise SystemExit(f"--resume: no checkpoint in {run_dir} (its LATEST file names the newest)")
+    saved_run, _ = checkpoint.read_config(ckpt)
+    differ = configio.differences(saved_run, cfg, ignore=RESUMABLE_CHANGES)
+    if differ:
+        raise SystemExit(
+            f"--resume: {', '.join(differ)} differ from the config saved in {ckpt}; resume with the "
+            "same values (only the run length, time limit, directory, logging and device count may change)"
+        )
+    return ckpt
+
+
 def run(cfg: TeacherRun) -> pathlib.Path:
     """Train a teacher; returns the final checkpoint's path. NOT a pure function."""
     cfg = resolve(cfg)
     run_dir = io.make_run_dir(cfg.run_dir)
     if not cfg.resume:
         io.require_new_run(run_dir, ("LATEST", "checkpoint_*"))
+    ckpt = resume_point(run_dir, cfg) if cfg.resume else None  # (before anything compiles)
     sharding.initialize(cfg.distributed)
     devices, writer = sharding.device_count(cfg.devices, cfg.num_envs), sharding.is_writer()
     env = envs.Go1Env(cfg.env)
@@ -103,17 +120,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
     if cfg.init_from and not cfg.resume:
         ts, env_state = place(ts.replace(params=initial_params(cfg)), env_state)
     start_updates, wall_offset = 0, 0.0
-    if cfg.resume:
-        ckpt = io.latest(run_dir)
-        if ckpt is None:
-            raise SystemExit(f"--resume: no checkpoint in {run_dir} (its LATEST file names the newest)")
-        saved_run, _ = checkpoint.read_config(ckpt)
-        differ = configio.differences(saved_run, cfg, ignore=RESUMABLE_CHANGES)
-        if differ:
-            raise SystemExit(
-                f"--resume: {', '.join(differ)} differ from the config saved in {ckpt}; resume with the "
-                "same values (only the run length, time limit, directory and logging may change)"
-            )
+    if ckpt is not None:  # (--resume)
         saved = checkpoint.read_resume(ckpt, _resume_template(ts, env_state, env))
         ts, key = saved["train_state"], saved["key"]
         ts, env_state = place(ts, jax.jit(env.restore_state)(saved["env_state"]))  # on this run's devices

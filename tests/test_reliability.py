@@ -172,6 +172,40 @@ def test_a_new_run_refuses_a_directory_with_an_earlier_runs_checkpoints(
         assert tree_hash(run_dir) == before
 
 
+def test_a_resumed_run_with_another_config_names_the_fields_before_compiling(
+    teacher_run_dir: pathlib.Path, tmp_path: pathlib.Path
+) -> None:
+    import shutil
+
+    from common import configio
+    from student import train as student_train
+    from student.config import StudentRun
+    from teacher import train as teacher_train
+
+    teacher_dir = tmp_path / "teacher"
+    shutil.copytree(teacher_run_dir, teacher_dir)
+    student_dir = tmp_path / "student"
+    student_dir.mkdir()
+    ckpt = str(teacher_run_dir / "checkpoint_000002")
+    saved, _ = student_train.resolve(StudentRun(teacher=ckpt, smoke=True, run_dir=str(student_dir)))
+    meta = {"config": configio.to_dict(saved), "format_version": io.FORMAT_VERSION}  # (what read_meta reads)
+    (student_dir / "resume.json").write_text(json.dumps(meta))
+    for run_dir, start in (
+        (teacher_dir, lambda: teacher_train.run(TeacherRun(smoke=True, run_dir=str(teacher_dir), resume=True, seed=5))),
+        (
+            student_dir,
+            lambda: student_train.run(
+                StudentRun(teacher=ckpt, smoke=True, run_dir=str(student_dir), resume=True, seed=5)
+            ),
+        ),
+    ):
+        before, programs = tree_hash(run_dir), lowerings()
+        with pytest.raises(SystemExit, match="--resume: seed differ"):
+            start()
+        assert lowerings() == programs, "the error came after a JAX program was compiled"
+        assert tree_hash(run_dir) == before
+
+
 def test_unknown_flags_and_keys_are_errors() -> None:
     out = train_main("teacher", "--ppo.num-env", "8")
     assert out.returncode != 0 and "num-env" in out.stderr

@@ -18,7 +18,7 @@
 <mujoco model="go1">
   <compiler angle="radian" autolimits="true"/>
 
-  <!-- timestep, solver iterations and integrator: see envs/robot.py PhysicsConfig (chosen by tests/envs/test_drop.py). -->
+  <!-- timestep, solver iterations and integrator: see envs/robot.py PhysicsConfig (chosen by benchmarks/physics_settings.py, held by tests/envs/test_physics.py). -->
   <option timestep="0.004" integrator="Euler" cone="pyramidal">
     <flag eulerdamp="disable"/>
   </option>
