@@ -310,7 +310,10 @@ class Go1Env:
             fell=fell.astype(jnp.float32),
         )
         reward, terms = rewards.compute(quantities, cfg.rewards, cfg.ctrl_dt)
+        # A state that blew up (non-finite: a fall, so it resets next) gives no reward and logs zeros: a NaN in the
+        # logged metrics would stop a training run that the env itself recovers from.
         reward = jnp.where(jnp.isfinite(reward), reward, 0.0)
+        terms = {k: jnp.where(jnp.isfinite(v), v, 0.0) for k, v in terms.items()}
         tracked = commands_lib.step_sums(
             jnp, base["lin_vel"], base["ang_vel"][2], base["yaw"], qvel[0:2], cmd.value, cmd.heading_mode,
             cmd.heading, 1.0, cfg.ctrl_dt,
@@ -325,7 +328,7 @@ class Go1Env:
 
         obs = self._observe(k_noise, seen[0], seen[1], heights, dr, action, cmd.value, seen[2], push)
         obs = jax.tree.map(lambda x: jnp.nan_to_num(x, posinf=0.0, neginf=0.0), obs)
-        distance = jnp.linalg.norm(qpos[0:2] - info["start_xy"])
+        distance = jnp.where(finite, jnp.linalg.norm(qpos[0:2] - info["start_xy"]), 0.0)
         cmd_speed_sum = info["cmd_speed_sum"] + jnp.linalg.norm(cmd.value[:2])
         episode_return = info["episode_return"] + reward
         stepped_info = {
@@ -399,7 +402,9 @@ class Go1Env:
 
         Carried height maps (terrain.bank_size = 0) are recomputed from (map_key, terrain_type, terrain_level);
         bank maps are named by their row anyway; of mjx.Data only the fields the next step reads are kept. About
-        1 KB per env instead of ~100 KB.
+        1 KB per env instead of ~100 KB. One exception to "exactly": the contact forces are not kept, so an env
+        whose latency is a whole control step (randomization.latency_s at ctrl_dt) observes zero foot forces in
+        the first step after a restore (it observes the forces at the step's start).
         """
         # terminal_obs is an output of step, never read by the next one.
         info = {k: v for k, v in state.info.items() if k not in ("hfield", "terminal_obs")}

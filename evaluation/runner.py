@@ -74,8 +74,9 @@ def run_group(
                 actions[rows] = np.asarray(out, np.float32)[: rows.stop - rows.start]
         first[:] = False
         pushes.apply(twin, t)
+        asked = twin.command[:, 2].copy()  # (the step steers the command for the next one)
         obs, info = twin.step(actions, tally.alive)
-        tally.add(info.qpos, info.qvel, info.torques, twin.command[:, 2], info.fell, info.fell | info.edge)
+        tally.add(info.qpos, info.qvel, info.torques, asked, info.fell, info.fell | info.edge)
         if not tally.alive.any():
             break
     return tally.results()

@@ -102,9 +102,10 @@ class MjxSuite:
             obs = {k: np.asarray(v) for k, v in state.obs.items()}
             actions = np.asarray(policy(obs, first), np.float32)
             first[:] = False
+            asked = np.asarray(state.info["command"].value[:, 2])  # (the step steers the command for the next one)
             state = self._step(state, jnp.asarray(actions))
             s = _host(state)
-            tally.add(s["qpos"], s["qvel"], s["torques"], s["yaw_rate_cmd"], s["fell"], s["done"])
+            tally.add(s["qpos"], s["qvel"], s["torques"], asked, s["fell"], s["done"])
             if not tally.alive.any():
                 break
         return tally.results()
@@ -123,7 +124,6 @@ def _host(state: Any) -> dict[str, np.ndarray]:
             "qpos": state.data.qpos,
             "qvel": state.data.qvel,
             "torques": state.data.actuator_force,
-            "yaw_rate_cmd": state.info["command"].value[:, 2],
             "fell": state.metrics["episode/fell"] > 0,
             "done": state.done > 0,
         }

@@ -71,6 +71,19 @@ def test_random_rollout_is_finite_on_every_type(env: envs.Go1Env, batched: dict,
     assert seen == set(range(len(envs.TERRAIN_NAMES)))
 
 
+def test_a_blown_up_state_falls_and_logs_finite_metrics(env: envs.Go1Env, batched: dict, rollout: dict) -> None:
+    """Non-finite physics (one env's velocities NaN) ends that episode as a fall with zero reward, and every
+    logged metric stays finite: a NaN there would stop the teacher's training (teacher/train.py checks them)."""
+    state = jax.device_put(rollout["states"][3])
+    state = state.replace(data=state.data.replace(qvel=state.data.qvel.at[0].set(jnp.nan)))
+    out = jax.device_get(batched["step"](state, jnp.zeros((NUM_ENVS, env.action_size))))
+    assert out.done[0] == 1.0 and out.metrics["episode/fell"][0] == 1.0 and out.reward[0] == 0.0
+    for name, value in out.metrics.items():
+        assert np.all(np.isfinite(value)), name
+    for leaf in jax.tree.leaves(out.obs):
+        assert np.all(np.isfinite(leaf))
+
+
 def test_same_key_same_rollout(env: envs.Go1Env, batched: dict, keys: jax.Array, rollout: dict) -> None:
     state = batched["reset"](keys)
     key = jax.random.PRNGKey(1)
