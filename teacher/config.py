@@ -90,6 +90,11 @@ class TeacherRun:
     (fine-tuning, e.g. on another command mix or with latency); the optimizer, envs and step count start
     fresh. Its network must match this run's, and its observation layout too, except that this run's height scan
     may sample a subset of its points (e.g. --env.height-scan-x -0.3 0.3 7 from the default -0.8 0.8 17)."""
+    init_from_lr: float = 1e-5
+    """Learning rate an --init-from run starts at (under ppo.adaptive_lr, which raises it within an update or two
+    to where the KL is ppo.desired_kl; 0, or a fixed rate: ppo.learning_rate). A fresh Adam moves every weight by
+    about the learning rate in its first steps: from the shipped teacher at 1e-3, the first update's KL was 12,
+    and PPO spent hundreds of updates relearning what the checkpoint knew."""
     checkpoint_every: int = 50
     """Write a checkpoint every this many updates (and at the end)."""
     log_every: int = 5
@@ -152,6 +157,7 @@ def validate(run: TeacherRun) -> TeacherRun:
     check(0 <= p.gae_lambda <= 1, "ppo.gae_lambda", f"must be in [0, 1] (e.g. 0.95), got {p.gae_lambda}")
     check(p.clip_epsilon > 0, "ppo.clip_epsilon", f"must be > 0 (e.g. 0.2), got {p.clip_epsilon}")
     check(p.desired_kl > 0, "ppo.desired_kl", f"must be > 0 (e.g. 0.01), got {p.desired_kl}")
+    check(run.init_from_lr >= 0, "init_from_lr", f"must be >= 0 (0: ppo.learning_rate), got {run.init_from_lr}")
     check(p.max_grad_norm > 0, "ppo.max_grad_norm", f"must be > 0 (e.g. 1.0), got {p.max_grad_norm}")
     check(n.latent_size >= 1, "network.latent_size", f"must be >= 1 (e.g. 32), got {n.latent_size}")
     for name in ("encoder_hidden", "policy_hidden", "critic_hidden"):

@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 
 import envs
 from common import checkpoint as io
@@ -58,6 +59,13 @@ def initial_params(cfg: TeacherRun) -> networks.TeacherParams:
         return jax.device_put(transfer.select_columns(params, columns, observations.sizes(cfg.env)["proprio"]))
     except CheckpointError as e:
         raise SystemExit(f"teacher: --init-from: {e}") from None
+
+
+def fine_tuning_start(ts: TrainState, params: networks.TeacherParams, cfg: TeacherRun) -> TrainState:
+    """A fresh train state with an --init-from checkpoint's `params`, at the learning rate TeacherRun.init_from_lr
+    names (under ppo.adaptive_lr; else ppo.learning_rate's)."""
+    gentle = cfg.init_from_lr > 0 and cfg.ppo.adaptive_lr
+    return ts.replace(params=params, learning_rate=jnp.float32(cfg.init_from_lr) if gentle else ts.learning_rate)
 
 
 def _resume_template(ts: TrainState, env_state: envs.State, env: envs.Go1Env) -> dict[str, Any]:
@@ -118,7 +126,7 @@ def run(cfg: TeacherRun) -> pathlib.Path:
     t_start = time.perf_counter()
     ts, env_state = init_jit(k_init)
     if cfg.init_from and not cfg.resume:
-        ts, env_state = place(ts.replace(params=initial_params(cfg)), env_state)
+        ts, env_state = place(fine_tuning_start(ts, initial_params(cfg), cfg), env_state)
     start_updates, wall_offset = 0, 0.0
     if ckpt is not None:  # (--resume)
         saved = checkpoint.read_resume(ckpt, _resume_template(ts, env_state, env))

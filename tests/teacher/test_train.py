@@ -233,6 +233,25 @@ def test_init_from_takes_a_checkpoints_params_and_names_a_mismatch(dummy_teacher
         initial_params(dataclasses.replace(run, init_from=str(dummy_teacher.parent / "missing")))
 
 
+def test_init_from_starts_at_its_own_learning_rate(dummy_teacher: pathlib.Path) -> None:
+    """An --init-from run starts at init_from_lr (adaptive KL then raises it), not at ppo.learning_rate, whose
+    first update moved the shipped teacher 12 nats of KL from its checkpoint; 0 or a fixed rate keep the
+    config's rate."""
+    from teacher.ppo import TrainState
+    from teacher.train import fine_tuning_start
+
+    saved, _ = checkpoint.read_config(dummy_teacher)
+    params = checkpoint.load_teacher(dummy_teacher).params
+    fresh = TrainState(params=None, opt_state=(), learning_rate=jnp.float32(1e-3), env_steps=0, updates=0)
+    run = dataclasses.replace(saved, init_from=str(dummy_teacher))
+    start = fine_tuning_start(fresh, params, run)
+    assert start.params is params and float(start.learning_rate) == pytest.approx(1e-5)
+    assert start.learning_rate.dtype == jnp.float32  # (a weakly typed leaf would miss the compiled update)
+    for keep in (dataclasses.replace(run, init_from_lr=0.0), dataclasses.replace(run, ppo=dataclasses.replace(
+            run.ppo, adaptive_lr=False))):  # fmt: skip
+        assert float(fine_tuning_start(fresh, params, keep).learning_rate) == pytest.approx(1e-3)
+
+
 def test_init_from_a_wider_scan_cuts_the_teacher_to_the_points_it_keeps(dummy_teacher: pathlib.Path) -> None:
     """`--init-from` with a height scan of a subset of the checkpoint's points (teacher/transfer.py): the cut
     teacher gives the actions and values the full one gives with every dropped point at its running mean."""
