@@ -85,8 +85,12 @@ class RandomizationConfig:
     latency_s: tuple[float, float] = (0.0, 0.0)
     """Action and observation delay per episode, uniform over the whole physics steps in [lo, hi] [s] (at most
     one control step): an action reaches the servos this long after its control step starts, and the
-    observation shows the state this long before the step ends (as the CPU twin's latency). Not in the
-    privileged observation; (0, 0) is no delay."""
+    observation shows the state this long before the step ends (as the CPU twin's latency); (0, 0) is no delay.
+    In the privileged observation only with observe_latency."""
+    observe_latency: bool = False
+    """Add the episode's delay [s] to the privileged observation (its last slice, "latency"), so a teacher can
+    act for the delay it has instead of for all of latency_s at once; the student must infer it from its
+    history. The CPU suite fills it with its own --latency-ms."""
 
 
 CurriculumRule = Literal["distance", "command"]

@@ -38,6 +38,7 @@ UNITS = {
     "kp_scale": "scale",
     "kd_scale": "scale",
     "joint_offset": "rad",
+    "latency": "s, the episode's action and observation delay (with randomization.observe_latency)",
 }
 
 

@@ -187,11 +187,11 @@ class Go1Env:
         )
         qpos = jnp.concatenate([jnp.stack([0.0, 0.0, z0]), quat, jnp.asarray(self.default_pose)])
         cmd = commands_lib.steer(cfg.commands, commands_lib.sample(cfg.commands, k_cmd), yaw)
-        episode = self._episode(heights, terrain, dr, cmd, qpos, terrain_type, level, k_map, k_push, k_noise)
+        delay = None
         if self._delays is not None:
             lo, hi = self._delays
-            episode[2]["delay"] = jax.random.randint(jax.random.fold_in(k_dr, 1), (), lo, hi + 1)
-        return episode
+            delay = jax.random.randint(jax.random.fold_in(k_dr, 1), (), lo, hi + 1)
+        return self._episode(heights, terrain, dr, cmd, qpos, terrain_type, level, k_map, k_push, k_noise, delay)
 
     def _episode(
         self,
@@ -205,9 +205,11 @@ class Go1Env:
         k_map: jax.Array,
         k_push: jax.Array,
         k_noise: jax.Array,
+        delay: jax.Array | None = None,
     ) -> tuple[jax.Array, jax.Array, dict[str, Any], dict[str, jax.Array]]:
         """qpos, qvel, info and first observation of an episode whose map (as `heights` [m] and as the info entry
-        `terrain` that names it, see `_new_map`), parameters and command are given."""
+        `terrain` that names it, see `_new_map`), parameters, command and delay [physics steps] (None: the
+        range's lowest, where there is one) are given."""
         qvel = jnp.zeros(self.mj_model.nv)
         zeros4, zeros12 = jnp.zeros(4), jnp.zeros(robot.NUM_JOINTS)
         info: dict[str, Any] = {
@@ -232,8 +234,10 @@ class Go1Env:
             "episode_return": jnp.float32(0.0),
         }
         if self._delays is not None:
-            info["delay"] = jnp.int32(self._delays[0])  # [physics steps] (a sampled episode draws its own)
-        obs = self._observe(k_noise, qpos, qvel, heights, dr, zeros12, cmd.value, zeros4, jnp.zeros(3))
+            info["delay"] = jnp.int32(self._delays[0] if delay is None else delay)  # [physics steps]
+        obs = self._observe(
+            k_noise, qpos, qvel, heights, dr, zeros12, cmd.value, zeros4, jnp.zeros(3), info.get("delay")
+        )
         return qpos, qvel, info, obs
 
     def _push_interval(self, key: jax.Array) -> jax.Array:
@@ -326,7 +330,7 @@ class Go1Env:
         cmd = jax.tree.map(lambda a, b: jnp.where(resample, a, b), new_cmd, cmd)
         cmd = commands_lib.steer(cfg.commands, cmd, base["yaw"])
 
-        obs = self._observe(k_noise, seen[0], seen[1], heights, dr, action, cmd.value, seen[2], push)
+        obs = self._observe(k_noise, seen[0], seen[1], heights, dr, action, cmd.value, seen[2], push, info.get("delay"))
         obs = jax.tree.map(lambda x: jnp.nan_to_num(x, posinf=0.0, neginf=0.0), obs)
         distance = jnp.where(finite, jnp.linalg.norm(qpos[0:2] - info["start_xy"]), 0.0)
         cmd_speed_sum = info["cmd_speed_sum"] + jnp.linalg.norm(cmd.value[:2])
@@ -525,8 +529,10 @@ class Go1Env:
         command: jax.Array,
         foot_force: jax.Array,
         push_world: jax.Array,
+        delay: jax.Array | None,
     ) -> dict[str, jax.Array]:
         noise = jax.random.uniform(key, (self.obs_sizes["proprio"],), minval=-1.0, maxval=1.0)
+        latency = jnp.float32(0.0) if delay is None else delay * jnp.float32(self.cfg.physics.timestep)
         return observations.observe(
             jnp,
             self.cfg,
@@ -534,7 +540,7 @@ class Go1Env:
             qvel=qvel,
             heights=heights,
             default_pose=jnp.asarray(self.default_pose),
-            dr_parts=randomize.privileged_parts(dr),
+            dr_parts={**randomize.privileged_parts(dr), "latency": latency},
             last_action=last_action,
             command=command,
             foot_force=foot_force,

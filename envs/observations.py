@@ -45,6 +45,8 @@ def layout(cfg: EnvConfig) -> dict[str, tuple[tuple[str, int], ...]]:
         ("kd_scale", 1),  # PD damping scale
         ("joint_offset", 12),  # encoder calibration error [rad]
     )
+    if cfg.randomization.observe_latency:
+        privileged += (("latency", 1),)  # the episode's action and observation delay [s]
     return {"proprio": PROPRIO_SLICES, "privileged": privileged}
 
 
@@ -206,7 +208,8 @@ def observe(
     """Both observation vectors, for one env or a batch [*B] of them.
 
     Args:
-      dr_parts: randomization parameters by slice name (randomize.privileged_parts), including joint_offset.
+      dr_parts: randomization parameters by slice name (randomize.privileged_parts), including joint_offset,
+        and "latency" [s] where the layout has it.
       foot_force: normal force per foot [*B, 4] [N] (FR, FL, RR, RL).
       push_world: external force on the trunk in the world frame [*B, 3] [N].
       noise: U(-1, 1) draws [*B, proprio size], scaled here by the noise config (the caller owns the RNG).

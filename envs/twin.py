@@ -58,6 +58,7 @@ class MujocoTwin:
     def __init__(self, cfg: EnvConfig, num_envs: int = 1, latency_s: float = 0.0) -> None:
         self.cfg = validate(cfg)
         self.delay = latency_steps(cfg, latency_s)  # physics steps
+        self.latency_obs = np.float32(self.delay) * np.float32(cfg.physics.timestep)  # [s] as MJX computes it
         t = cfg.terrain
         base = robot.build_model(cfg.physics, t.cells, t.half_extent, t.max_height)
         # Sensors off, as in MJX (robot.to_mjx): nothing here reads sensordata, and they are outputs only (the
@@ -80,7 +81,8 @@ class MujocoTwin:
         self.heights = np.zeros((num_envs, t.cells, t.cells), np.float32)
         nominal = randomize.to_numpy(randomize.nominal())
         self.dr = [nominal] * num_envs
-        self.dr_parts = _stacked_parts(self.dr)  # the privileged observation's parameter slices, fixed per episode
+        # the privileged observation's parameter slices (the delay's among them), fixed per episode
+        self.dr_parts = _stacked_parts(self.dr, self.latency_obs)
         self.joint_offset = np.stack([p.joint_offset for p in self.dr])  # [E, 12] the encoders' offsets [rad]
         self.command = np.zeros((num_envs, 3), np.float32)
         self.heading = np.full(num_envs, np.nan)  # held yaw per env [rad], NaN: none (see reset)
@@ -122,7 +124,7 @@ class MujocoTwin:
             raise ValueError(f"height maps must be {t.cells} x {t.cells} for this config, got {heights.shape[1:]}")
         self.heights = heights
         self.dr = [randomize.to_numpy(p) for p in dr]
-        self.dr_parts = _stacked_parts(self.dr)
+        self.dr_parts = _stacked_parts(self.dr, self.latency_obs)
         self.joint_offset = np.stack([p.joint_offset for p in self.dr])
         for m, d, h, p, q in zip(self.models, self.datas, heights, self.dr, np.reshape(qpos, (self.num_envs, -1))):
             m.hfield_data[:] = terrain_lib.to_elevation(h, t.max_height).ravel()
@@ -260,7 +262,9 @@ class MujocoTwin:
         )
 
 
-def _stacked_parts(params: list[randomize.DRParams]) -> dict[str, np.ndarray]:
-    """[DRParams] -> {slice name: [E, ...] float32}: each env's parameters as the privileged observation holds them."""
+def _stacked_parts(params: list[randomize.DRParams], latency_s: np.float32) -> dict[str, np.ndarray]:
+    """[DRParams] and the twin's delay [s] -> {slice name: [E, ...] float32}: each env's parameters as the
+    privileged observation holds them."""
     parts = [randomize.privileged_parts(p) for p in params]
-    return {k: np.stack([np.asarray(p[k], np.float32) for p in parts]) for k in parts[0]}
+    stacked = {k: np.stack([np.asarray(p[k], np.float32) for p in parts]) for k in parts[0]}
+    return {**stacked, "latency": np.full(len(params), latency_s, np.float32)}

@@ -40,7 +40,8 @@ def resolve(run: TeacherRun) -> TeacherRun:
 
 def initial_params(cfg: TeacherRun) -> networks.TeacherParams:
     """The params of the checkpoint `cfg.init_from`, checked against this run's network and layout; a checkpoint
-    whose height scan has more points than this run's is cut to them (teacher/transfer.py)."""
+    whose height scan has more points than this run's is cut to them, one without a slice this run adds (the
+    delay) gains it (teacher/transfer.py)."""
     src = pathlib.Path(cfg.init_from)
     try:
         saved, layout = checkpoint.read_config(src)
@@ -56,7 +57,9 @@ def initial_params(cfg: TeacherRun) -> networks.TeacherParams:
         except CheckpointError as e:
             raise CheckpointError(f"{src} {e}") from None
         params = checkpoint.read_params(src, saved)
-        return jax.device_put(transfer.select_columns(params, columns, observations.sizes(cfg.env)["proprio"]))
+        proprio = observations.sizes(cfg.env)["proprio"]
+        new_stats = transfer.added_column_stats(cfg.env, columns)
+        return jax.device_put(transfer.select_columns(params, columns, proprio, new_stats))
     except CheckpointError as e:
         raise SystemExit(f"teacher: --init-from: {e}") from None
 

@@ -5,7 +5,9 @@ proprioception, and the critic's, on all of it) and the normalizer's per-column 
 that keeps every slice but samples fewer scan points, each kept column keeps its row of those layers and its
 statistics, and the dropped ones are cut out: the cut network computes what the full one did with every dropped
 point at its running mean (normalized 0). PPO then fine-tunes it, e.g. a teacher that sees only the ground near
-its body (`--env.height-scan-x -0.3 0.3 7`: the shipped teacher).
+its body (`--env.height-scan-x -0.3 0.3 7`: the shipped teacher). The other way, a slice the checkpoint never
+observed (the delay, `--env.randomization.observe-latency`) is added with zero weights: the network starts as
+the checkpoint was, and PPO learns what the new column is worth.
 
 Written by hand: flax has no row surgery of a trained layer, and the points are matched by position, which only
 this project's scan grid defines.
@@ -13,6 +15,7 @@ this project's scan grid defines.
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 
 from common.errors import CheckpointError
@@ -23,17 +26,27 @@ from teacher import networks
 POINT_TOLERANCE = 1e-4  # [m] two scan points are one where their offsets agree to this
 
 
+NEW = -1  # subset_columns' mark of a column the source checkpoint never observed
+ADDABLE = ("latency",)  # slices a run may observe beyond its checkpoint's (randomization.observe_latency)
+
+
 def subset_columns(src: EnvConfig, dst: EnvConfig) -> np.ndarray:
     """For each column of `dst`'s privileged observation, its column in `src`'s: the same slices in the same order
-    and sizes except the height scan, whose points must all be among `src`'s (matched by their offsets)."""
+    and sizes except the height scan, whose points must all be among `src`'s (matched by their offsets), and
+    ADDABLE slices `src` lacks, which may end `dst`'s (their columns NEW)."""
     src_slices, dst_slices = observations.layout(src)["privileged"], observations.layout(dst)["privileged"]
-    if [n for n, _ in src_slices] != [n for n, _ in dst_slices]:
+    src_names, dst_names = [n for n, _ in src_slices], [n for n, _ in dst_slices]
+    added = [n for n in dst_names[len(src_names) :] if n not in src_names]
+    if dst_names[: len(src_names)] != src_names or any(n not in ADDABLE for n in added):
         raise CheckpointError(
-            f"observes {[n for n, _ in src_slices]}, this run's env {[n for n, _ in dst_slices]}: only the height "
-            "scan's points may differ"
+            f"observes {src_names}, this run's env {dst_names}: only the height scan's points may differ, and "
+            f"only {list(ADDABLE)} may be added at the end"
         )
     columns: list[int] = []
     for name, n_dst in dst_slices:
+        if name in added:
+            columns += [NEW] * n_dst
+            continue
         at = observations.slice_of(src, "privileged", name)
         if name == "height_scan":
             points = _matching_points(observations.scan_points(src), observations.scan_points(dst))
@@ -58,25 +71,58 @@ def _matching_points(src: np.ndarray, dst: np.ndarray) -> list[int]:
     return distance.argmin(axis=1).tolist()
 
 
-def select_columns(params: networks.TeacherParams, columns: np.ndarray, proprio_size: int) -> networks.TeacherParams:
+def select_columns(
+    params: networks.TeacherParams,
+    columns: np.ndarray,
+    proprio_size: int,
+    new_stats: tuple[np.ndarray, np.ndarray] | None = None,
+) -> networks.TeacherParams:
     """The teacher reading only the privileged-observation `columns` (subset_columns): its normalizer entries and
-    its two first layers' input rows. The proprioceptive columns come first and stay as they are."""
+    its two first layers' input rows. The proprioceptive columns come first and stay as they are. NEW columns
+    get zero input rows (the network computes what it did without them; PPO learns their use) and the mean and
+    std `new_stats` gives them, one value per NEW column (default 0 and 1), counted as if observed all along: the
+    running statistics would otherwise barely move them under the checkpoint's sample count."""
+    columns = np.asarray(columns)
     if not np.array_equal(columns[:proprio_size], np.arange(proprio_size)):
         raise ValueError("the proprioceptive columns must map onto themselves")
+    new = columns == NEW
+    mean_new, std_new = new_stats if new_stats is not None else (np.zeros(new.sum()), np.ones(new.sum()))
     weights = params.network["params"]
-    encoder_rows = columns[proprio_size:] - proprio_size
     first = {
-        "encoder": _cut_rows(weights["encoder"], encoder_rows),
-        "critic": _cut_rows(weights["critic"], columns),
+        "encoder": _cut_rows(weights["encoder"], columns[proprio_size:] - proprio_size, new[proprio_size:]),
+        "critic": _cut_rows(weights["critic"], columns, new),
     }
     stats = params.normalizer
+    count = float(stats.count.hi) * 2.0**32 + float(stats.count.lo)
+
+    def pick(x, fill) -> jnp.ndarray:
+        out = np.asarray(x)[np.where(new, 0, columns)].astype(np.float32)
+        out[new] = fill
+        return jnp.asarray(out)
+
+    std_new = np.where(np.asarray(std_new) > 1e-6, std_new, 1.0)  # a constant column: normalized to 0 by its mean
     normalizer = stats.replace(
-        mean=stats.mean[columns], std=stats.std[columns], summed_variance=stats.summed_variance[columns]
+        mean=pick(stats.mean, mean_new),
+        std=pick(stats.std, std_new),
+        summed_variance=pick(stats.summed_variance, std_new**2 * count),
     )
     return params.replace(network={**params.network, "params": {**weights, **first}}, normalizer=normalizer)
 
 
-def _cut_rows(mlp: dict, rows: np.ndarray) -> dict:
-    """An MLP's weights with its first Dense layer reading only the input `rows`."""
+def _cut_rows(mlp: dict, rows: np.ndarray, new: np.ndarray) -> dict:
+    """An MLP's weights with its first Dense layer reading only the input `rows`, zero rows where `new`."""
     dense = mlp["Dense_0"]
-    return {**mlp, "Dense_0": {**dense, "kernel": dense["kernel"][rows]}}
+    kernel = np.asarray(dense["kernel"])[np.where(new, 0, rows)]
+    kernel[new] = 0.0
+    return {**mlp, "Dense_0": {**dense, "kernel": jnp.asarray(kernel)}}
+
+
+def added_column_stats(dst: EnvConfig, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and std of each NEW column under `dst`'s config: the delay is uniform over the whole physics steps of
+    randomization.latency_s (one column, "latency", the only ADDABLE slice)."""
+    n_new = int(np.sum(np.asarray(columns) == NEW))
+    if n_new == 0:
+        return np.zeros(0), np.zeros(0)
+    dt = dst.physics.timestep
+    steps = np.arange(round(dst.randomization.latency_s[0] / dt), round(dst.randomization.latency_s[1] / dt) + 1) * dt
+    return np.full(n_new, steps.mean()), np.full(n_new, steps.std())

@@ -268,3 +268,33 @@ def test_latency_is_drawn_per_episode_over_its_whole_physics_steps() -> None:
     state = jax.jit(jax.vmap(envs.Go1Env(delayed).reset))(jax.random.split(jax.random.PRNGKey(0), 64))
     assert set(np.asarray(state.info["delay"]).tolist()) == {0, 1, 2, 3, 4}  # 0..20 ms in 5 ms steps
     assert "delay" not in jax.eval_shape(envs.Go1Env(cfg).reset, jax.random.PRNGKey(0)).info  # no delay: no entry
+
+
+def test_an_observed_latency_is_each_episodes_own_delay_and_changes_nothing_else() -> None:
+    """randomization.observe_latency appends the episode's delay [s] to the privileged observation, from its
+    first observation on; the episodes themselves (delays, states, the rest of the observation) are unchanged."""
+    import dataclasses
+
+    import jax
+
+    cfg = smoke_config()
+    delayed = dataclasses.replace(cfg, randomization=dataclasses.replace(cfg.randomization, latency_s=(0.0, 0.02)))
+    seen = dataclasses.replace(delayed, randomization=dataclasses.replace(delayed.randomization, observe_latency=True))
+    assert [n for n, _ in observations.layout(seen)["privileged"]] == [
+        n for n, _ in observations.layout(delayed)["privileged"]
+    ] + ["latency"]
+    keys = jax.random.split(jax.random.PRNGKey(1), 16)
+    states = []
+    for c in (delayed, seen):
+        env = envs.Go1Env(c)
+        state = jax.jit(jax.vmap(env.reset))(keys)
+        states.append((state, jax.jit(jax.vmap(env.step))(state, jnp.zeros((16, env.action_size)))))
+    for plain, observed in zip(*states):
+        delay_s = np.asarray(observed.info["delay"]) * np.float32(cfg.physics.timestep)
+        np.testing.assert_array_equal(np.asarray(plain.info["delay"]), np.asarray(observed.info["delay"]))
+        np.testing.assert_allclose(np.asarray(observed.obs["privileged"])[:, -1], delay_s, rtol=1e-6)
+        np.testing.assert_array_equal(
+            np.asarray(observed.obs["privileged"])[:, :-1], np.asarray(plain.obs["privileged"])
+        )
+        np.testing.assert_array_equal(np.asarray(observed.data.qpos), np.asarray(plain.data.qpos))
+    assert len(set(np.asarray(states[1][0].info["delay"]).tolist())) > 1

@@ -46,12 +46,15 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms(latency_ms: int) -> None:
     The base agrees closely; a joint can diverge by a few centiradians where a foot's contact starts a step
     earlier in one simulator (their height-field colliders differ: MJX's own vs libccd), so joints are held to
     a median and a bound. The observed joint angles agree likewise: with latency both show the state `delay`
-    before the step's end. Two seeds x four terrain types."""
+    before the step's end; the delayed case observes its delay (privileged slice `latency`), in both. Two seeds x
+    four terrain types."""
     base = smoke_config()
     latency = (latency_ms / 1e3, latency_ms / 1e3)
     cfg = dataclasses.replace(
         base,
-        randomization=dataclasses.replace(base.randomization, push_force=0.0, latency_s=latency),
+        randomization=dataclasses.replace(
+            base.randomization, push_force=0.0, latency_s=latency, observe_latency=latency_ms > 0
+        ),
         noise=dataclasses.replace(base.noise, level=0.0),
     )
     env = envs.Go1Env(cfg)
@@ -71,6 +74,8 @@ def test_mjx_and_cpu_twin_agree_for_the_first_200ms(latency_ms: int) -> None:
         reset_args = (heights, dr, np.asarray(state.data.qpos, np.float64), np.asarray(cmd.value))
         obs = twin.reset(*reset_args, heading=heading)
         np.testing.assert_allclose(obs["privileged"], np.asarray(state.obs["privileged"]), atol=1e-5)
+        if latency_ms:
+            np.testing.assert_allclose(obs["privileged"][:, -1], latency_ms / 1e3, rtol=1e-6)
         s = state
         mjx_qpos, c_qpos, seen = [], [], []
         for k in range(10):

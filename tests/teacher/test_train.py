@@ -252,6 +252,43 @@ def test_init_from_starts_at_its_own_learning_rate(dummy_teacher: pathlib.Path) 
         assert float(fine_tuning_start(fresh, params, keep).learning_rate) == pytest.approx(1e-3)
 
 
+def test_init_from_adds_an_observed_latency_with_zero_weights_and_its_known_statistics(
+    dummy_teacher: pathlib.Path,
+) -> None:
+    """`--init-from` into an env that observes its delay (randomization.observe_latency): the teacher gains the
+    column with zero input rows, so it acts and values as before whatever the delay, and the column's
+    statistics are those of the configured delays (uniform over 0, 5, 10, 15, 20 ms), counted as the rest."""
+    from envs import observations
+    from teacher import transfer
+    from teacher.train import initial_params
+
+    saved, _ = checkpoint.read_config(dummy_teacher)
+    full = checkpoint.load_teacher(dummy_teacher)
+    r = dataclasses.replace(saved.env.randomization, latency_s=(0.0, 0.02), observe_latency=True)
+    seen = dataclasses.replace(saved.env, randomization=r)
+    run = dataclasses.replace(saved, env=seen, init_from=str(dummy_teacher))
+    loaded = initial_params(run)
+    sizes = observations.sizes(seen)
+    assert sizes["privileged"] == observations.sizes(saved.env)["privileged"] + 1
+    stats = loaded.normalizer
+    np.testing.assert_allclose(
+        [stats.mean[-1], stats.std[-1]], [0.01, np.std([0, 0.005, 0.01, 0.015, 0.02])], rtol=1e-5
+    )
+    np.testing.assert_array_equal(stats.mean[:-1], full.params.normalizer.mean)
+    count = float(stats.count.hi) * 2.0**32 + float(stats.count.lo)
+    np.testing.assert_allclose(stats.summed_variance[-1], stats.std[-1] ** 2 * count, rtol=1e-5)
+
+    rng = np.random.default_rng(0)
+    obs = jnp.asarray(rng.normal(size=(8, sizes["privileged"] - 1)), jnp.float32)
+    net = networks.make_network(saved.network, sizes["proprio"], 12)
+    act = checkpoint.make_inference(net)
+    for delay in (0.0, 0.02):
+        with_delay = jnp.concatenate([obs, jnp.full((8, 1), delay, jnp.float32)], axis=1)
+        np.testing.assert_allclose(act(loaded, with_delay)[0], act(full.params, obs)[0], atol=1e-6)
+    with pytest.raises(CheckpointError, match="only \\['latency'\\] may be added at the end"):
+        transfer.subset_columns(seen, saved.env)  # a slice is never dropped
+
+
 def test_init_from_a_wider_scan_cuts_the_teacher_to_the_points_it_keeps(dummy_teacher: pathlib.Path) -> None:
     """`--init-from` with a height scan of a subset of the checkpoint's points (teacher/transfer.py): the cut
     teacher gives the actions and values the full one gives with every dropped point at its running mean."""
