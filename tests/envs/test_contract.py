@@ -275,8 +275,6 @@ def test_an_observed_latency_is_each_episodes_own_delay_and_changes_nothing_else
     first observation on; the episodes themselves (delays, states, the rest of the observation) are unchanged."""
     import dataclasses
 
-    import jax
-
     cfg = smoke_config()
     delayed = dataclasses.replace(cfg, randomization=dataclasses.replace(cfg.randomization, latency_s=(0.0, 0.02)))
     seen = dataclasses.replace(delayed, randomization=dataclasses.replace(delayed.randomization, observe_latency=True))

@@ -282,9 +282,11 @@ def test_init_from_adds_an_observed_latency_with_zero_weights_and_its_known_stat
     obs = jnp.asarray(rng.normal(size=(8, sizes["privileged"] - 1)), jnp.float32)
     net = networks.make_network(saved.network, sizes["proprio"], 12)
     act = checkpoint.make_inference(net)
+    value = lambda p, o: net.apply(p.network, networks.normalize(p, o), method=networks.ActorCritic.value)  # noqa: E731
     for delay in (0.0, 0.02):
         with_delay = jnp.concatenate([obs, jnp.full((8, 1), delay, jnp.float32)], axis=1)
         np.testing.assert_allclose(act(loaded, with_delay)[0], act(full.params, obs)[0], atol=1e-6)
+        np.testing.assert_allclose(value(loaded, with_delay), value(full.params, obs), atol=1e-6)
     with pytest.raises(CheckpointError, match="only \\['latency'\\] may be added at the end"):
         transfer.subset_columns(seen, saved.env)  # a slice is never dropped
 
