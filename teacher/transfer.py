@@ -94,17 +94,11 @@ def select_columns(
     }
     stats = params.normalizer
     count = float(stats.count.hi) * 2.0**32 + float(stats.count.lo)
-
-    def pick(x, fill) -> jnp.ndarray:
-        out = np.asarray(x)[np.where(new, 0, columns)].astype(np.float32)
-        out[new] = fill
-        return jnp.asarray(out)
-
     std_new = np.where(np.asarray(std_new) > 1e-6, std_new, 1.0)  # a constant column: normalized to 0 by its mean
     normalizer = stats.replace(
-        mean=pick(stats.mean, mean_new),
-        std=pick(stats.std, std_new),
-        summed_variance=pick(stats.summed_variance, std_new**2 * count),
+        mean=_take(stats.mean, columns, new, mean_new),
+        std=_take(stats.std, columns, new, std_new),
+        summed_variance=_take(stats.summed_variance, columns, new, std_new**2 * count),
     )
     return params.replace(network={**params.network, "params": {**weights, **first}}, normalizer=normalizer)
 
@@ -112,9 +106,14 @@ def select_columns(
 def _cut_rows(mlp: dict, rows: np.ndarray, new: np.ndarray) -> dict:
     """An MLP's weights with its first Dense layer reading only the input `rows`, zero rows where `new`."""
     dense = mlp["Dense_0"]
-    kernel = np.asarray(dense["kernel"])[np.where(new, 0, rows)]
-    kernel[new] = 0.0
-    return {**mlp, "Dense_0": {**dense, "kernel": jnp.asarray(kernel)}}
+    return {**mlp, "Dense_0": {**dense, "kernel": _take(dense["kernel"], rows, new, 0.0)}}
+
+
+def _take(x: jnp.ndarray, rows: np.ndarray, new: np.ndarray, fill: np.ndarray | float) -> jnp.ndarray:
+    """x's leading-axis entries `rows`, float32, with `fill` where `new` (whose rows index nothing)."""
+    out = np.asarray(x, np.float32)[np.where(new, 0, rows)]
+    out[new] = fill
+    return jnp.asarray(out)
 
 
 def added_column_stats(dst: EnvConfig, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
