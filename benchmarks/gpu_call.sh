@@ -7,6 +7,10 @@
 #                    then train the teacher for MINUTES wall-clock minutes
 #   teacher MINUTES  train a new teacher for MINUTES wall-clock minutes (no benchmark first), bringing back one file,
 #                    $OUT/teacher.tar: LATEST, the newest checkpoint (resume state included) and metrics.csv
+#   teachers MINUTES several teacher runs side by side on the one card, each for MINUTES: TEACHER_JOBS holds one
+#                    "NAME FLAGS..." per ';'-separated entry (at most 4), all started at once (their wall-clocks and
+#                    env-steps/s are not solo figures), each brought back as $OUT/NAME.tar as teacher mode brings
+#                    teacher.tar (EVAL: each scored after all have ended, one after another, its suite.json as eval/)
 #   resume MINUTES   continue the teacher run carried in .carry/run (teacher.tar unpacked) for MINUTES minutes
 #                    (both: EVAL scores the new checkpoint against EVAL_WITH on this machine's CPUs, see below)
 #   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
@@ -82,7 +86,7 @@ run_jobs() {  # run_jobs LAUNCH K DEADLINE JOB...: `LAUNCH INDEX SECONDS_LEFT WO
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$log"
 # (no commit line: the device's copy of .git can lag the working tree it runs; record the commit from here)
 run=/tmp/run  # the teacher modes' run directory (cleared by them alone, so a later mode of one call can use it)
-case "$mode" in student|students|finetune|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
+case "$mode" in teachers|student|students|finetune|distillers|rsl_ppo|throughput|bench|teacher|resume) ;; *) echo "unknown mode $mode" >&2; exit 2 ;; esac
 if [ "$mode" = students ]; then
   rm -rf /tmp/students_logs && mkdir -p /tmp/students_logs  # (a warm machine keeps /tmp between calls)
   deadline=$(( $(date +%s) + minutes ))
@@ -98,6 +102,31 @@ if [ "$mode" = students ]; then
   run_jobs student_job "${PARALLEL:-2}" "$deadline" "${jobs[@]}"
   for f in /tmp/students_logs/log_*.txt; do echo "== $f"; grep -v "it/s\]\|s/it\]" "$f"; done >> "$log"
   ls -la "$OUT" | tee -a "$log"
+  exit 0
+fi
+if [ "$mode" = teachers ]; then
+  IFS=';' read -ra jobs <<< "${TEACHER_JOBS:?teachers mode needs TEACHER_JOBS}"
+  [ "${#jobs[@]}" -le 4 ] || { echo "TEACHER_JOBS: at most 4 runs" >&2; exit 2; }
+  names=()
+  for job in "${jobs[@]}"; do
+    read -ra words <<< "$job"
+    [ "${#words[@]}" -gt 0 ] || continue
+    name=${words[0]}
+    names+=("$name")
+    rm -rf "/tmp/teachers/$name" && mkdir -p "/tmp/teachers/$name"  # (a warm machine keeps /tmp between calls)
+    python3 train.py teacher --run-dir "/tmp/teachers/$name" --max-minutes "$minutes" --checkpoint-every 20 \
+      --log-every 5 "${words[@]:1}" 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | awk 'NR % 20 == 0 || !/%\|/' \
+      > "/tmp/teachers/log_$name.txt" &
+  done
+  wait
+  for name in "${names[@]}"; do
+    r=/tmp/teachers/$name
+    { echo "== $name"; cat "/tmp/teachers/log_$name.txt"; } | tee -a "$log"
+    [ -f "$r/LATEST" ] || continue
+    host_eval "$r/eval" "$r/$(cat "$r/LATEST")"
+    (cd "$r" && tar cf "$OUT/$name.tar" LATEST "$(cat LATEST)" metrics.csv $(ls -d eval/suite.json 2>/dev/null))
+    tar tvf "$OUT/$name.tar" | tee -a "$log"
+  done
   exit 0
 fi
 if [ "$mode" = distillers ]; then
