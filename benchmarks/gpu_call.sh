@@ -10,7 +10,8 @@
 #   teachers MINUTES several teacher runs side by side on the one card, each for MINUTES: TEACHER_JOBS holds one
 #                    "NAME FLAGS..." per ';'-separated entry (at most 4), all started at once (their wall-clocks and
 #                    env-steps/s are not solo figures), each brought back as $OUT/NAME.tar as teacher mode brings
-#                    teacher.tar (EVAL: each scored after all have ended, one after another, its suite.json as eval/)
+#                    teacher.tar (TEACHER_FLAGS: flags for every run; EVAL: each scored after all have ended and
+#                    been packed, one after another, its suite.json appended as eval/)
 #   resume MINUTES   continue the teacher run carried in .carry/run (teacher.tar unpacked) for MINUTES minutes
 #                    (both: EVAL scores the new checkpoint against EVAL_WITH on this machine's CPUs, see below)
 #   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
@@ -108,23 +109,34 @@ if [ "$mode" = teachers ]; then
   IFS=';' read -ra jobs <<< "${TEACHER_JOBS:?teachers mode needs TEACHER_JOBS}"
   [ "${#jobs[@]}" -le 4 ] || { echo "TEACHER_JOBS: at most 4 runs" >&2; exit 2; }
   names=()
+  for job in "${jobs[@]}"; do  # (the names are checked before any run starts)
+    read -ra words <<< "$job"
+    [ "${#words[@]}" -gt 0 ] || continue
+    [[ "${words[0]}" != */* && " ${names[*]} " != *" ${words[0]} "* ]] \
+      || { echo "TEACHER_JOBS: ${words[0]}: names must be distinct, without /" >&2; exit 2; }
+    names+=("${words[0]}")
+  done
   for job in "${jobs[@]}"; do
     read -ra words <<< "$job"
     [ "${#words[@]}" -gt 0 ] || continue
     name=${words[0]}
-    names+=("$name")
     rm -rf "/tmp/teachers/$name" && mkdir -p "/tmp/teachers/$name"  # (a warm machine keeps /tmp between calls)
     python3 train.py teacher --run-dir "/tmp/teachers/$name" --max-minutes "$minutes" --checkpoint-every 20 \
-      --log-every 5 "${words[@]:1}" 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | awk 'NR % 20 == 0 || !/%\|/' \
+      --log-every 5 "${words[@]:1}" ${TEACHER_FLAGS:-} 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | awk 'NR % 20 == 0 || !/%\|/' \
       > "/tmp/teachers/log_$name.txt" &
   done
   wait
+  # every run's tar first, the scores after (appended): a call cut short by its limit still brings back every run
   for name in "${names[@]}"; do
     r=/tmp/teachers/$name
     { echo "== $name"; cat "/tmp/teachers/log_$name.txt"; } | tee -a "$log"
-    [ -f "$r/LATEST" ] || continue
+    [ -f "$r/LATEST" ] && (cd "$r" && tar cf "$OUT/$name.tar" LATEST "$(cat LATEST)" metrics.csv)
+  done
+  for name in "${names[@]}"; do
+    r=/tmp/teachers/$name
+    [ -f "$OUT/$name.tar" ] || continue
     host_eval "$r/eval" "$r/$(cat "$r/LATEST")"
-    (cd "$r" && tar cf "$OUT/$name.tar" LATEST "$(cat LATEST)" metrics.csv $(ls -d eval/suite.json 2>/dev/null))
+    [ -f "$r/eval/suite.json" ] && (cd "$r" && tar rf "$OUT/$name.tar" eval/suite.json)
     tar tvf "$OUT/$name.tar" | tee -a "$log"
   done
   exit 0

@@ -272,7 +272,8 @@ def test_latency_is_drawn_per_episode_over_its_whole_physics_steps() -> None:
 
 def test_an_observed_latency_is_each_episodes_own_delay_and_changes_nothing_else() -> None:
     """randomization.observe_latency appends the episode's delay [s] to the privileged observation, from its
-    first observation on; the episodes themselves (delays, states, the rest of the observation) are unchanged."""
+    first observation on, and an auto-reset's fresh episode observes its own new delay; the episodes themselves
+    (delays, states, the rest of the observation) are unchanged."""
     import dataclasses
 
     cfg = smoke_config()
@@ -282,11 +283,16 @@ def test_an_observed_latency_is_each_episodes_own_delay_and_changes_nothing_else
         n for n, _ in observations.layout(delayed)["privileged"]
     ] + ["latency"]
     keys = jax.random.split(jax.random.PRNGKey(1), 16)
+    ending = jnp.arange(16) % 2 == 0  # these envs are at their episode's last step: the step auto-resets them
     states = []
     for c in (delayed, seen):
         env = envs.Go1Env(c)
         state = jax.jit(jax.vmap(env.reset))(keys)
-        states.append((state, jax.jit(jax.vmap(env.step))(state, jnp.zeros((16, env.action_size)))))
+        last = state.replace(info={**state.info, "step": jnp.where(ending, c.episode_steps - 1, state.info["step"])})
+        states.append((state, jax.jit(jax.vmap(env.step))(last, jnp.zeros((16, env.action_size)))))
+    reset, stepped = states[1]
+    assert np.asarray(stepped.done)[np.asarray(ending)].all() and not np.asarray(stepped.done)[1::2].any()
+    assert (np.asarray(stepped.info["delay"]) != np.asarray(reset.info["delay"]))[np.asarray(ending)].any()
     for plain, observed in zip(*states):
         delay_s = np.asarray(observed.info["delay"]) * np.float32(cfg.physics.timestep)
         np.testing.assert_array_equal(np.asarray(plain.info["delay"]), np.asarray(observed.info["delay"]))

@@ -253,32 +253,46 @@ def test_init_from_starts_at_its_own_learning_rate(dummy_teacher: pathlib.Path) 
 
 
 def test_init_from_adds_an_observed_latency_with_zero_weights_and_its_known_statistics(
-    dummy_teacher: pathlib.Path,
+    dummy_teacher: pathlib.Path, tmp_path: pathlib.Path
 ) -> None:
     """`--init-from` into an env that observes its delay (randomization.observe_latency): the teacher gains the
-    column with zero input rows, so it acts and values as before whatever the delay, and the column's
-    statistics are those of the configured delays (uniform over 0, 5, 10, 15, 20 ms), counted as the rest."""
+    column with zero input rows, so it acts and values as before whatever the delay, keeps every statistic of
+    its other columns, and the new column's are those of the configured delays (uniform over 0, 5, 10, 15, 20
+    ms), counted as the rest (a count past 2**32, as a long run's)."""
     from envs import observations
     from teacher import transfer
     from teacher.train import initial_params
 
     saved, _ = checkpoint.read_config(dummy_teacher)
-    full = checkpoint.load_teacher(dummy_teacher)
+    dummy = checkpoint.load_teacher(dummy_teacher).params
+    rng = np.random.default_rng(0)
+    size = dummy.normalizer.mean.shape
+    std = jnp.asarray(rng.uniform(0.5, 2.0, size), jnp.float32)
+    hi, lo = 3, 7
+    count = hi * 2.0**32 + lo
+    normalizer = dummy.normalizer.replace(
+        mean=jnp.asarray(rng.normal(size=size), jnp.float32),
+        std=std,
+        summed_variance=std**2 * count,
+        count=networks.Count(hi=jnp.uint32(hi), lo=jnp.uint32(lo)),
+    )
+    source = checkpoint.save(tmp_path / "source", saved, dummy.replace(normalizer=normalizer), {"env_steps": 1})
+    full = checkpoint.load_teacher(source)
     r = dataclasses.replace(saved.env.randomization, latency_s=(0.0, 0.02), observe_latency=True)
     seen = dataclasses.replace(saved.env, randomization=r)
-    run = dataclasses.replace(saved, env=seen, init_from=str(dummy_teacher))
+    run = dataclasses.replace(saved, env=seen, init_from=str(source))
     loaded = initial_params(run)
     sizes = observations.sizes(seen)
     assert sizes["privileged"] == observations.sizes(saved.env)["privileged"] + 1
-    stats = loaded.normalizer
+    stats, old = loaded.normalizer, full.params.normalizer
     np.testing.assert_allclose(
         [stats.mean[-1], stats.std[-1]], [0.01, np.std([0, 0.005, 0.01, 0.015, 0.02])], rtol=1e-5
     )
-    np.testing.assert_array_equal(stats.mean[:-1], full.params.normalizer.mean)
-    count = float(stats.count.hi) * 2.0**32 + float(stats.count.lo)
+    for field in ("mean", "std", "summed_variance"):
+        np.testing.assert_array_equal(getattr(stats, field)[:-1], getattr(old, field), err_msg=field)
+    assert (int(stats.count.hi), int(stats.count.lo)) == (hi, lo)
     np.testing.assert_allclose(stats.summed_variance[-1], stats.std[-1] ** 2 * count, rtol=1e-5)
 
-    rng = np.random.default_rng(0)
     obs = jnp.asarray(rng.normal(size=(8, sizes["privileged"] - 1)), jnp.float32)
     net = networks.make_network(saved.network, sizes["proprio"], 12)
     act = checkpoint.make_inference(net)
