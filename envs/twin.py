@@ -145,7 +145,8 @@ class MujocoTwin:
         return self.observe()
 
     def set_command(self, i: int, command: np.ndarray, heading: float) -> None:
-        """Give env i a new command [3] from the next step on; `heading` [rad] is held as at reset (NaN: none)."""
+        """Give env i a new command [3], in the observation the next `step` returns (the physics never reads
+        it); `heading` [rad] is held as at reset (NaN: none)."""
         self.command[i] = command
         self.heading[i] = heading
         if np.isfinite(heading):

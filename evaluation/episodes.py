@@ -41,10 +41,14 @@ class Segment:
     hold_heading: bool  # steer the yaw rate to keep the start's heading (world yaw 0), as training's heading mode
 
 
+# `change` turns to a sidestep 3 s into its 20 s: a robot walking the forward command is then mid-map (1.8 m of the
+# 3.4 m to the edge zone) and sidesteps the rest of its run. (At half time every walking robot had left the map
+# before the change, which made the class a second `forward`.)
+CHANGE_AT = 0.15
 COMMANDS: dict[str, tuple[Segment, ...]] = {
     **{name: (Segment(0.0, value, hold),) for name, (value, hold) in SUITE_COMMANDS.items()},
     # forward, then sideways
-    "change": (Segment(0.0, *SUITE_COMMANDS["forward"]), Segment(0.5, *SUITE_COMMANDS["lateral"])),
+    "change": (Segment(0.0, *SUITE_COMMANDS["forward"]), Segment(CHANGE_AT, *SUITE_COMMANDS["lateral"])),
 }
 CommandName = Literal["forward", "lateral", "turning", "stand", "backward", "fast", "change"]
 DEFAULT_COMMANDS = ("forward",)

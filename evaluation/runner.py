@@ -65,8 +65,6 @@ def run_group(
     actions = np.zeros((n, twin.last_action.shape[1]), np.float32)
     pushes = Pushes(cfg, [identity_seed(ep, "pushes") for ep in episodes], enabled=not nominal)
     for t in range(cfg.episode_steps):
-        for i, command, heading in changes.get(t, ()):
-            twin.set_command(i, command, heading)
         for rows, policy in zip(chunks, policies):
             if tally.alive[rows].any():  # (a chunk whose episodes all ended is not called again)
                 padded = {k: pad_rows(v[rows], POLICY_BATCH) for k, v in obs.items()}
@@ -75,6 +73,10 @@ def run_group(
         first[:] = False
         pushes.apply(twin, t)
         asked = twin.command[:, 2].copy()  # (the step steers the command for the next one)
+        # A segment starting at step t + 1 is in the observation this step returns, so the policy acts on it in
+        # the first step scored against it (as training's env observes a resampled command at once).
+        for i, command, heading in changes.get(t + 1, ()):
+            twin.set_command(i, command, heading)
         obs, info = twin.step(actions, tally.alive)
         tally.add(info.qpos, info.qvel, info.torques, asked, info.fell, info.fell | info.edge)
         if not tally.alive.any():

@@ -96,13 +96,13 @@ class MjxSuite:
         tally = Tally(self.cfg, self.episodes, self.mass)
         first = np.ones(len(self.episodes), bool)
         for t in range(self.cfg.episode_steps):
-            if t in self.changes:  # a segment begins: its command replaces the old one in those episodes
-                command = _where_rows(self.changes[t], self.command(t), state.info["command"])
-                state = state.replace(info={**state.info, "command": command})
             obs = {k: np.asarray(v) for k, v in state.obs.items()}
             actions = np.asarray(policy(obs, first), np.float32)
             first[:] = False
             asked = np.asarray(state.info["command"].value[:, 2])  # (the step steers the command for the next one)
+            if t + 1 in self.changes:  # a segment begins next step: this step observes its command (as the twin)
+                command = _where_rows(self.changes[t + 1], self.command(t + 1), state.info["command"])
+                state = state.replace(info={**state.info, "command": command})
             state = self._step(state, jnp.asarray(actions))
             s = _host(state)
             tally.add(s["qpos"], s["qvel"], s["torques"], asked, s["fell"], s["done"])

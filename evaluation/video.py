@@ -30,9 +30,11 @@ def render_video(cfg: EnvConfig, factory: PolicyFactory, ep: Episode, path: str,
     policy = factory()
     frames, first = [], np.ones(1, bool)
     for t in range(cfg.episode_steps):
-        if t and segment_at(ep, t, cfg.episode_steps) != segment_at(ep, t - 1, cfg.episode_steps):
-            twin.set_command(0, *command_at(ep, segment_at(ep, t, cfg.episode_steps)))
-        obs, info = twin.step(np.asarray(policy(obs, first)))
+        actions = np.asarray(policy(obs, first))
+        k = segment_at(ep, t + 1, cfg.episode_steps)
+        if k != segment_at(ep, t, cfg.episode_steps):  # the next segment's command, observed at once (as the suite)
+            twin.set_command(0, *command_at(ep, k))
+        obs, info = twin.step(actions)
         first[:] = False
         if t % 2 == 0:
             renderer.update_scene(twin.datas[0], camera="track")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+import envs
 from envs import randomize
 from evaluation import episodes
 from tests.helpers import smoke_config
@@ -34,8 +35,20 @@ def test_episodes_with_one_seed_get_different_robots() -> None:
 
 def test_segments_and_their_commands() -> None:
     ep = episodes.Episode(0, 0, 0, "change")
-    assert [episodes.segment_at(ep, t, 1000) for t in (0, 499, 500, 999)] == [0, 0, 1, 1]
+    k = round(episodes.CHANGE_AT * 1000)
+    assert [episodes.segment_at(ep, t, 1000) for t in (0, k - 1, k, 999)] == [0, 0, 1, 1]
     command, heading = episodes.command_at(ep, 1)
     np.testing.assert_allclose(command, [0.0, 0.4, 0.0])
     assert heading == episodes.HEADING
     assert np.isnan(episodes.command_at(episodes.Episode(0, 0, 0, "turning"), 0)[1])  # turning holds no heading
+
+
+def test_the_command_changes_while_a_walking_robot_is_still_on_the_map() -> None:
+    """At the default config's speeds and map, `change`'s forward segment ends with the robot well inside the
+    edge zone's bound (at most 90% of the way there), and its sidestep has room to run for seconds."""
+    cfg = envs.EnvConfig()
+    (forward, _), (sideways, _) = (episodes.command_at(episodes.Episode(0, 0, 0, "change"), k) for k in (0, 1))
+    room = cfg.terrain.half_extent - cfg.edge_margin  # [m] from the start to the edge zone, ahead or to the side
+    change_s = episodes.CHANGE_AT * cfg.episode_s
+    assert forward[0] * change_s <= 0.9 * room
+    assert room / sideways[1] >= 5.0 and change_s + room / sideways[1] < cfg.episode_s

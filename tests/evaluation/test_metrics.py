@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from evaluation import report, stats
-from evaluation.episodes import Episode
+from evaluation.episodes import CHANGE_AT, Episode
 from evaluation.tally import EpisodeResult, Tally
 from tests.helpers import smoke_config
 
@@ -74,17 +74,19 @@ def test_held_headings_and_standing_still_are_part_of_success() -> None:
 
 
 def test_a_command_change_scores_each_segment_with_its_own_command() -> None:
-    """`change`: forward for the first half, sideways for the second; walking forward throughout covers half."""
-    forward_only = walk("change", 100, body_vel=(0.6, 0.0))
-    assert forward_only.commanded == pytest.approx(0.6 * 1.0 + 0.4 * 1.0)
-    assert forward_only.progress == pytest.approx(0.6) and not forward_only.success
+    """`change`: forward, then sideways from step k on; walking forward throughout covers the first segment."""
     c = cfg()
+    k = round(CHANGE_AT * 100)
+    forward_only = walk("change", 100, body_vel=(0.6, 0.0))
+    assert forward_only.commanded == pytest.approx((0.6 * k + 0.4 * (100 - k)) * c.ctrl_dt)
+    assert forward_only.progress == pytest.approx(0.6 * k * c.ctrl_dt) and not forward_only.success
     tally = Tally(c, [Episode(terrain=0, level=0, seed=0, command="change")], mass=10.0)
     for t in range(100):
         qvel = np.zeros((1, 18))
-        qvel[0, :2] = (0.6, 0.0) if t < 50 else (0.0, 0.4)
+        qvel[0, :2] = (0.6, 0.0) if t < k else (0.0, 0.4)
         tally.add(upright(1), qvel, np.ones((1, 12)), np.zeros(1), np.zeros(1, bool), np.zeros(1, bool))
-    assert tally.results()[0].progress == pytest.approx(1.0) and tally.results()[0].success
+    result = tally.results()[0]
+    assert result.progress == pytest.approx(forward_only.commanded) and result.success
 
 
 def test_tally_sums_only_while_alive() -> None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import pathlib
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 import pytest
@@ -69,6 +71,36 @@ def test_mjx_rollout_of_the_suite_agrees_with_c_mujoco_on_scripted_policies() ->
         ("flat", 0.0, 0, 0),
         ("stairs_up", 0.0, 0, 0),
     ]
+
+
+def test_a_command_change_is_observed_in_the_first_step_scored_against_it() -> None:
+    """`change` (forward, then sideways from the episode's middle): in C MuJoCo and in its MJX mirror the
+    policy's observation holds the sideways command in the first step the tally scores against it, as training's
+    env observes a resampled command at once, and the forward one in every step before."""
+    from envs import observations
+    from evaluation import sim2sim
+
+    c = cfg()
+    names = [n for n, _ in observations.PROPRIO_SLICES]
+    start = sum(size for _, size in observations.PROPRIO_SLICES[: names.index("command")])
+    eps = episodes.suite(levels=(0,), seeds=1, terrains=("flat", "stairs_up"), commands=("change",))
+    k = round(eps[0].segments[1].start * c.episode_steps)  # the first step of the sideways segment
+
+    def recording(seen: list) -> Callable[[], Any]:
+        def policy(obs: dict, first: np.ndarray) -> np.ndarray:
+            seen.append(np.array(obs["proprio"][: len(eps), start : start + 2]))  # vx, vy of every episode
+            return np.zeros((obs["proprio"].shape[0], 12), np.float32)
+
+        return lambda: policy
+
+    c_seen: list = []
+    mjx_seen: list = []
+    run_episodes(c, recording(c_seen), eps, nominal=True)
+    sim2sim.MjxSuite(c, eps, nominal=True).run(recording(mjx_seen)())
+    for seen in (c_seen, mjx_seen):
+        vx, vy = np.stack(seen)[..., 0], np.stack(seen)[..., 1]
+        assert (vx[:k] > 0).all() and (vy[:k] == 0).all()  # forward until the step before the change ...
+        assert (vx[k:] == 0).all() and (vy[k:] > 0).all()  # ... sideways from the first step scored so
 
 
 def test_user_map_episodes_run(tmp_path: pathlib.Path) -> None:
