@@ -42,8 +42,8 @@ class Segment:
 
 
 # `change` turns to a sidestep 3 s into its 20 s: a robot walking the forward command is then mid-map (1.8 m of the
-# 3.4 m to the edge zone) and sidesteps the rest of its run. (At half time every walking robot had left the map
-# before the change, which made the class a second `forward`.)
+# 3.4 m to the edge zone) and sidesteps the rest of its run. (At half time every walking robot had already reached
+# the edge zone, which ends an episode, so the class was a second `forward`.)
 CHANGE_AT = 0.15
 COMMANDS: dict[str, tuple[Segment, ...]] = {
     **{name: (Segment(0.0, value, hold),) for name, (value, hold) in SUITE_COMMANDS.items()},
