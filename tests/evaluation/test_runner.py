@@ -74,7 +74,7 @@ def test_mjx_rollout_of_the_suite_agrees_with_c_mujoco_on_scripted_policies() ->
 
 
 def test_a_command_change_is_observed_in_the_first_step_scored_against_it() -> None:
-    """`change` (forward, then sideways from the episode's middle): in C MuJoCo and in its MJX mirror the
+    """`change` (forward, then sideways from CHANGE_AT on): in C MuJoCo and in its MJX mirror the
     policy's observation holds the sideways command in the first step the tally scores against it, as training's
     env observes a resampled command at once, and the forward one in every step before."""
     from envs import observations
