@@ -81,8 +81,7 @@ def test_a_command_change_is_observed_in_the_first_step_scored_against_it() -> N
     from evaluation import sim2sim
 
     c = cfg()
-    names = [n for n, _ in observations.PROPRIO_SLICES]
-    start = sum(size for _, size in observations.PROPRIO_SLICES[: names.index("command")])
+    start = observations.slice_of(c, "proprio", "command").start
     eps = episodes.suite(levels=(0,), seeds=1, terrains=("flat", "stairs_up"), commands=("change",))
     k = round(eps[0].segments[1].start * c.episode_steps)  # the first step of the sideways segment
 
