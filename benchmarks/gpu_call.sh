@@ -66,7 +66,7 @@ host_eval() {  # host_eval OUT_DIR POLICY...: the CPU suite (EVAL's flags) on th
   local dir=$1; shift
   [ -n "${EVAL:-}" ] || return 0
   JAX_PLATFORMS=cpu timeout ${EVAL_SECONDS:-240} python3 train.py eval --policy "$@" --workers $(( $(nproc) - 1 )) \
-    --out-dir "$dir" $EVAL 2>&1 | grep -E "success|error|Error" | tee -a "$log"
+    --out-dir "$dir" $EVAL 2>&1 | grep -E "success|error|Error|^eval:" | tee -a "$log"  # (eval: its own refusals)
 }
 run_jobs() {  # run_jobs LAUNCH K DEADLINE JOB...: `LAUNCH INDEX SECONDS_LEFT WORDS...` for each non-empty JOB (its
   # words), K at a time in the background, none started with 30 s or less to DEADLINE; returns when all have ended
@@ -252,7 +252,9 @@ python3 train.py teacher --run-dir $run --max-minutes "$minutes" --checkpoint-ev
 # eval/; $run/BETTER is written when the new teacher's success beats EVAL_WITH's, for the rest of the call to branch on
 newest=$run/$(cat $run/LATEST)
 if [ -n "${EVAL:-}" ]; then
-  host_eval $run/eval "$newest" "${EVAL_WITH:-checkpoints/teacher}"
+  # (EVAL_WITH=none: the new checkpoint alone, e.g. when its observation layout differs from every shipped teacher's)
+  with=${EVAL_WITH:-checkpoints/teacher}; [ "$with" = none ] && with=""
+  host_eval $run/eval "$newest" $with
   python3 -c "import json, sys; t = [r['success_rate'] for r in json.load(open(sys.argv[1]))['totals']]
 sys.exit(0 if len(t) == 2 and t[0] > t[1] else 1)" $run/eval/suite.json 2>/dev/null && echo "$newest" > $run/BETTER
   echo "BETTER: $(cat $run/BETTER 2>/dev/null || echo no)" | tee -a "$log"
