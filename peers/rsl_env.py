@@ -77,9 +77,10 @@ class RslVecEnv(VecEnv):
 
     def restart_on(self, terrain_type: torch.Tensor, level: torch.Tensor, seed: int) -> None:
         """Start every env afresh on the given terrain types and curriculum levels: a resumed run keeps its
-        curriculum instead of starting again at level 0..max_init_level."""
+        curriculum instead of starting again at level 0..max_init_level (tensors on any device: they are moved to
+        the env's, as a checkpoint's terrain loads on the CPU)."""
         keys = jax.random.split(jax.random.PRNGKey(seed), self.num_envs)
-        types, levels = (to_jax(x.to(torch.int32)) for x in (terrain_type, level))
+        types, levels = (to_jax(x.to(device=self.device, dtype=torch.int32)) for x in (terrain_type, level))
         self.state = jax.jit(jax.vmap(self.env.reset_to))(keys, types, levels)
 
     def _step_fn(self, state: envs.State, actions: jax.Array) -> tuple[envs.State, dict[str, jax.Array]]:
