@@ -22,6 +22,8 @@
 #   rsl_ppo MINUTES  rsl_rl's PPO teacher peer (benchmarks/rsl_ppo.py) for MINUTES, resuming the run carried in
 #                    .carry/rsl_ppo if there is one (PPO_FLAGS: extra flags), bringing back $OUT/rsl_ppo.tar: its
 #                    checkpoint, terrain, metrics.csv and policy.onnx (carry that folder, unpacked, into the next call)
+#                    (OURS_UPDATES=N: first N timed updates of our own PPO on the same env, benchmarks/
+#                    teacher_throughput.py, into $OUT/ours_ppo.json: both rates from one call and card)
 #   finetune SECS    PPO fine-tuning of a distilled student (train.py finetune; STUDENT, TEACHER, FINETUNE_FLAGS), at
 #                    most SECS seconds, bringing back $OUT/${NAME:-finetune}.tar: best/, final/, rows.json, metrics.csv
 #                    (EVAL="--full --split dev": then the CPU suite of best/ beside STUDENT on this machine's cores,
@@ -179,6 +181,10 @@ if [ "$mode" = rsl_ppo ]; then
   r=/tmp/rsl_ppo
   rm -rf $r && mkdir -p $r  # (a warm machine keeps /tmp between calls)
   [ -d .carry/rsl_ppo ] && cp -r .carry/rsl_ppo/. $r/
+  if [ -n "${OURS_UPDATES:-}" ]; then  # our PPO on the same env and card first, in this call: a side-by-side rate
+    timeout 300 python3 benchmarks/teacher_throughput.py --updates "$OURS_UPDATES" --baseline-steps 0 \
+      --out "$OUT/ours_ppo.json" 2>&1 | grep -E "^\{|rror" | tee -a "$log"
+  fi
   python3 benchmarks/rsl_ppo.py --run-dir $r --minutes "$minutes" ${PPO_FLAGS:-} 2>&1 | tr '\r' '\n' \
     | grep -E "Learning iteration|Total steps|Steps per second|Mean reward|terrain_level|resumed|^\{|Error|error" \
     | tee -a "$log"
