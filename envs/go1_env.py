@@ -323,6 +323,7 @@ class Go1Env:
             cmd.heading, 1.0, cfg.ctrl_dt,
         )  # fmt: skip
         sums = {k: info[k] + tracked[k] for k in COMMAND_SUMS}  # the episode's, as the CPU suite scores it
+        cmd_speed_sum = info["cmd_speed_sum"] + jnp.linalg.norm(cmd.value[:2])  # (this step's command, not the next)
 
         # NEXT COMMAND (resampled on schedule, steered to its heading)
         resample = steps % int(round(cfg.commands.resample_s / cfg.ctrl_dt)) == 0
@@ -333,7 +334,6 @@ class Go1Env:
         obs = self._observe(k_noise, seen[0], seen[1], heights, dr, action, cmd.value, seen[2], push, info.get("delay"))
         obs = jax.tree.map(lambda x: jnp.nan_to_num(x, posinf=0.0, neginf=0.0), obs)
         distance = jnp.where(finite, jnp.linalg.norm(qpos[0:2] - info["start_xy"]), 0.0)
-        cmd_speed_sum = info["cmd_speed_sum"] + jnp.linalg.norm(cmd.value[:2])
         episode_return = info["episode_return"] + reward
         stepped_info = {
             **{k: v for k, v in info.items() if k not in ("key", "truncation", "terminal_obs")},

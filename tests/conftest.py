@@ -3,6 +3,7 @@ once per test run (pytest's session scope) and shared by every test that needs t
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pathlib
@@ -61,7 +62,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
 
 @pytest.fixture(scope="session")
 def env() -> envs.Go1Env:
-    return envs.Go1Env(smoke_config())
+    """The smoke env with commands resampled every second: each 2 s episode of the rollout sees a new command."""
+    cfg = smoke_config()
+    return envs.Go1Env(dataclasses.replace(cfg, commands=dataclasses.replace(cfg.commands, resample_s=1.0)))
 
 
 @pytest.fixture(scope="session")

@@ -126,14 +126,15 @@ def test_env_applies_the_rule_at_episode_end(rollout: dict) -> None:
 
 @pytest.mark.slow
 def test_env_sums_each_episode_as_the_suite_scores_it(env: object, rollout: dict) -> None:
-    """The `command` rule's sums grow each step by what the suite's step_sums give for the step's state and command
-    (and start from zero with every episode)."""
+    """The `command` rule's sums grow each step by what the suite's step_sums give for the step's state and command,
+    the `distance` rule's commanded speed by that command's (not the next one's, where it changes mid-episode), and
+    all start from zero with every episode."""
     from envs.commands import step_sums
     from envs.go1_env import COMMAND_SUMS
     from envs.observations import base_quantities
 
     dt = env.cfg.ctrl_dt
-    checked = 0
+    checked = resampled = 0
     for prev, state in zip(rollout["states"][:-1], rollout["states"][1:]):
         qpos, qvel = np.asarray(state.data.qpos, np.float64), np.asarray(state.data.qvel, np.float64)
         base = base_quantities(np, qpos, qvel)
@@ -143,9 +144,12 @@ def test_env_sums_each_episode_as_the_suite_scores_it(env: object, rollout: dict
             np, base["lin_vel"], base["ang_vel"][:, 2], base["yaw"], qvel[:, 0:2], value, hold, heading, 1.0, dt
         )
         going = np.asarray(state.done) == 0
-        for k in COMMAND_SUMS:
+        want["cmd_speed_sum"] = np.linalg.norm(value[:, :2], axis=1)
+        for k in (*COMMAND_SUMS, "cmd_speed_sum"):
             grew = np.asarray(state.info[k]) - np.asarray(prev.info[k])
             np.testing.assert_allclose(grew[going], want[k][going], atol=1e-4)
             assert np.all(np.asarray(state.info[k])[~going] == 0.0)  # (a fresh episode's)
+        changed = np.any(np.asarray(state.info["command"].value[:, :2]) != value[:, :2], axis=1)
+        resampled += int((changed & going).sum())
         checked += int(going.sum())
-    assert checked > 0
+    assert checked > 0 and resampled > 0  # (the env fixture resamples every second: the rollout holds changes)
