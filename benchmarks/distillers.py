@@ -24,6 +24,7 @@ import pathlib
 import statistics
 import sys
 import time
+from collections.abc import Callable
 
 sys.path[:0] = [str(pathlib.Path(__file__).parents[1])]  # the repo root (no install needed)
 
@@ -41,12 +42,55 @@ def rollout_env(teacher):
     return rollout_env_config(teacher.run.env, DaggerConfig())
 
 
+class Deadline(Exception):
+    """Ends an rsl_rl runner's `learn` from its iteration callback: rsl_rl's loop has no time limit."""
+
+
+@dataclasses.dataclass
+class RslProgress:
+    """An rsl_rl iteration callback. Every `every` iterations it saves the student (`save(directory)`) as
+    OUT/<name>_at<iterations>, a checkpoint the CPU suite scores, and records its env steps and wall-clock: success
+    against wall-clock, for the time a peer takes to reach a share of the teacher's. It raises Deadline when one
+    more iteration like the last would end past `max_seconds` from `t0`, so a run stops with its student instead of
+    being killed without one. Time spent saving snapshots is kept out of the clock."""
+
+    save: Callable[[pathlib.Path], object]
+    out: pathlib.Path
+    name: str
+    t0: float
+    steps_per_iteration: int
+    every: int = 0
+    max_seconds: float = 0.0
+    done: int = 0
+    saving_s: float = 0.0
+    last_s: float = 0.0
+    snapshots: list[dict] = dataclasses.field(default_factory=list)
+    clock: Callable[[], float] = time.perf_counter
+
+    def elapsed(self) -> float:
+        return self.clock() - self.t0 - self.saving_s
+
+    def __call__(self, runner: object, it: int, loss: dict, stats: dict) -> None:
+        self.done += 1
+        now = self.elapsed()
+        if self.every and self.done % self.every == 0:
+            snapshot = f"{self.name}_at{self.done}"
+            t = self.clock()
+            self.save(self.out / snapshot)
+            self.saving_s += self.clock() - t
+            steps = self.done * self.steps_per_iteration
+            self.snapshots.append({"name": snapshot, "iterations": self.done, "env_steps": steps, "wall_s": now})
+        iteration_s = now - self.last_s if self.done > 1 else 0.0  # (the first also holds the start and compiling)
+        self.last_s = now
+        if self.max_seconds and now + iteration_s > self.max_seconds:
+            raise Deadline
+
+
 def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path, name: str) -> dict:
     from rsl_rl.runners import DistillationRunner
 
     from peers import rsl_runs, rsl_teacher
     from peers.rsl_env import RslVecEnv
-    from peers.students import save_rsl_student
 
     steps_per_env = 15 if args.tiny else 120
     iterations = max(1, args.budget // (args.num_envs * steps_per_env))
@@ -59,18 +103,34 @@ def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path, name:
     runner = DistillationRunner(env, cfg, log_dir=str(out / "log"), device=device)
     runner.load(str(rsl_teacher.convert(teacher_dir, out / "log" / "teacher.pt")))
     times = rsl_runs.iteration_times(runner)
-    runner.learn(iterations, init_at_random_ep_len=True)
-    wall = time.perf_counter() - t0
+    save = functools.partial(save_student, cfg["student"], runner, teacher.run)
+    progress = RslProgress(save, out, name, t0, args.num_envs * steps_per_env, args.snapshot_every, args.max_seconds)
+    runner.iteration_callbacks.append(progress)
+    try:
+        runner.learn(iterations, init_at_random_ep_len=True)
+    except Deadline:
+        print(f"{name}: stopped by --max-seconds {args.max_seconds:g} after {progress.done} of {iterations} iterations")
+    wall = progress.elapsed()
     collect_s = [rollout for rollout, _ in times]
-    save_rsl_student(out / name, cfg["student"], runner.alg.get_policy(), teacher.run)
-    return {
-        "env_steps": iterations * args.num_envs * steps_per_env,
+    save(out / name)
+    row = {
+        "env_steps": progress.done * args.num_envs * steps_per_env,
         "wall_s": wall,
-        "iterations": iterations,
+        "iterations": progress.done,
         "collect_samples_per_s": steady_rate(args.num_envs * steps_per_env, collect_s),
         "epochs": args.rsl_epochs,
         "obs_normalization": args.rsl_normalize,
     }
+    if progress.done < iterations:
+        row["stopped_by_deadline"] = True
+    return {**row, "snapshots": progress.snapshots} if progress.snapshots else row
+
+
+def save_student(student_cfg: dict, runner, teacher_run, path: pathlib.Path) -> None:
+    """The rsl_rl runner's student as it is now, as a checkpoint `train.py eval` scores."""
+    from peers.students import save_rsl_student
+
+    save_rsl_student(path, student_cfg, runner.alg.get_policy(), teacher_run)
 
 
 def steady_rate(steps: int, seconds: list[float]) -> float:
@@ -187,6 +247,19 @@ def main() -> None:
         "--rsl-normalize", action="store_true", help="rsl_rl's empirical normalizer on the student's input"
     )
     parser.add_argument("--tag", default="", help="suffix of the systems' names in OUT_DIR (a tuning variant)")
+    parser.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=0,
+        help="rsl_rl rows: save the student every N iterations as OUT_DIR/<name>_at<N*k> (success against wall-clock)",
+    )
+    parser.add_argument(
+        "--max-seconds",
+        type=float,
+        default=0.0,
+        help="rsl_rl rows: stop before an iteration would end past this many seconds from the system's start, "
+        "keeping the student (0: no limit)",
+    )
     parser.add_argument(
         "--concurrent",
         type=int,

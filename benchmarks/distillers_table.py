@@ -5,6 +5,8 @@ card (wall-clock and rates compare only within a card).
 
 Usage: python benchmarks/distillers_table.py --runs A/distillers.json B/distillers.json \\
            --full FULL_A/suite.json FULL_B/suite.json [--default DEF/suite.json] [--card "NVIDIA H200"]
+Runs with snapshots (distillers.py --snapshot-every) also get their success against wall-clock, from the snapshots
+the full-suite files score, and the wall-clock at which they first reach 95% of the teacher's success.
 """
 
 from __future__ import annotations
@@ -122,6 +124,37 @@ def table(runs: dict[str, dict], full: dict[str, dict], default: dict[str, dict]
     return lines
 
 
+SHARE = 0.95  # of the teacher's full-suite success: the bar of "wall-clock to a student at 95% of the teacher"
+
+
+def curve(name: str, row: dict, totals: dict[str, dict]) -> list[str]:
+    """Success against wall-clock of a run that saved snapshots (distillers.py --snapshot-every): a line per
+    snapshot the suite scored and one for the run's own student, then the first to reach SHARE of the teacher's
+    success, or how far the run got without."""
+    teacher = totals.get("teacher", {}).get("success_rate")
+    points = list(row.get("snapshots", []))
+    if not points:
+        return []
+    if points[-1]["iterations"] != row["iterations"]:  # (else its student is the last snapshot)
+        points.append({"name": name, **{k: row[k] for k in ("iterations", "env_steps", "wall_s")}})
+    scored = [(p, totals[p["name"]]["success_rate"]) for p in points if p["name"] in totals]
+    if not scored or not teacher:
+        return []
+    shared = f", {row['concurrent']} runs sharing the card" if row.get("concurrent", 1) > 1 else ""
+    lines = [f"{name} ({row.get('device', '?')}{shared}):"]
+    lines += [
+        f"  {p['iterations']} iterations, {p['env_steps'] / 1e6:.2f}M env steps, {p['wall_s']:.1f} s: "
+        f"{rate:.3f} ({rate / teacher:.1%} of the teacher)"
+        for p, rate in scored
+    ]
+    first = next((p for p, rate in scored if rate >= SHARE * teacher), None)
+    last = scored[-1][0]
+    if first:
+        return [*lines, f"  {SHARE:.0%} of the teacher at {first['wall_s']:.1f} s"]
+    reach = f"{last['wall_s']:.1f} s, {last['env_steps'] / 1e6:.2f}M env steps"
+    return [*lines, f"  {SHARE:.0%} of the teacher not reached in {reach}"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--runs", nargs="+", required=True, help="distillers.json files")
@@ -132,7 +165,12 @@ def main() -> None:
     runs: dict[str, dict] = {}
     for path in args.runs:
         runs.update(json.loads(pathlib.Path(path).read_text()))
-    print("\n".join(table(runs, merge_totals(args.full), merge_totals(args.default), args.card)))
+    full = merge_totals(args.full)
+    print("\n".join(table(runs, full, merge_totals(args.default), args.card)))
+    for name, row in runs.items():  # success against wall-clock, for the runs with snapshots the suite scored
+        lines = curve(name, row, full)
+        if lines:
+            print("\n" + "\n".join(lines))
 
 
 if __name__ == "__main__":

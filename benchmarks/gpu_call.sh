@@ -18,7 +18,8 @@
 #                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
 #                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm;
-#                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order; PARALLEL=k: k at a time)
+#                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order; PARALLEL=k: k at a time;
+#                    `--snapshot-every N` saves an rsl_rl row's student every N iterations, brought back beside it)
 #   rsl_ppo MINUTES  rsl_rl's PPO teacher peer (benchmarks/rsl_ppo.py) for MINUTES, resuming the run carried in
 #                    .carry/rsl_ppo if there is one (PPO_FLAGS: extra flags), bringing back $OUT/rsl_ppo.tar: its
 #                    checkpoint, terrain, metrics.csv and policy.onnx (carry that folder, unpacked, into the next call)
@@ -160,8 +161,9 @@ if [ "$mode" = distillers ]; then
   distill_job() {  # distill_job INDEX SECONDS_LEFT SYSTEM FLAGS...: one process each, so a failing peer stops only its row
     local i=$1 left=$2
     shift 2
+    # (rsl_rl rows stop by --max-seconds 40 s before the deadline with their student; the timeout kills the rest)
     timeout "$left" python3 benchmarks/distillers.py --teacher "${TEACHER:-checkpoints/teacher}" --out-dir $d/j$i \
-      --concurrent "$k" --systems "$@" 2>&1 | tr '\r' '\n' \
+      --concurrent "$k" --max-seconds $(( left > 80 ? left - 40 : left )) --systems "$@" 2>&1 | tr '\r' '\n' \
       | grep -v "Failed to import" | awk '!/it\/s|s\/it/ || NR % 20 == 0' > $d/log_j$i.txt
   }
   run_jobs distill_job "$k" "$deadline" "${jobs[@]}"

@@ -8,6 +8,8 @@ import dataclasses
 import pathlib
 import sys
 
+import pytest
+
 from student.config import validate
 from teacher.checkpoint import load_teacher
 
@@ -67,3 +69,48 @@ def test_table_pools_seeds_and_scores_identical_students_once() -> None:
     assert rows[2].startswith("| ours_dagger | 0,1 |") and "94.4%" in rows[2]  # best mean first, share of teacher
     assert all(row.count("|") == 7 for row in rows)  # no default-suite files: no default column
     assert distillers_table.table(runs, full, full, "B")[2].count("|") == 8
+
+
+def test_rsl_progress_saves_snapshots_and_stops_before_the_deadline(tmp_path: pathlib.Path) -> None:
+    """The rsl_rl iteration callback: a snapshot every `every` iterations with its env steps and a clock that
+    leaves out the saving; Deadline once one more iteration like the last would end past max_seconds."""
+    now, saved = [100.0], []
+
+    def save(path: pathlib.Path) -> None:
+        saved.append(path.name)
+        now[0] += 5.0  # saving takes 5 s: not on the clock
+
+    progress = distillers.RslProgress(save, tmp_path, "rsl_x", 100.0, 64, every=2, clock=lambda: now[0])
+    for it in range(4):
+        now[0] += 10.0  # an iteration: 10 s
+        progress(None, it, {}, {})
+    assert saved == ["rsl_x_at2", "rsl_x_at4"] and progress.done == 4
+    assert [(s["env_steps"], s["wall_s"]) for s in progress.snapshots] == [(128, 20.0), (256, 40.0)]
+    assert progress.elapsed() == 40.0
+    clock = [0.0]
+    late = distillers.RslProgress(save, tmp_path, "r", 0.0, 64, max_seconds=35.0, clock=lambda: clock[0])
+    for it in range(2):
+        clock[0] += 10.0
+        late(None, it, {}, {})  # 10 s, then 20 s in: one more iteration would end by 30 s
+    clock[0] += 10.0
+    with pytest.raises(distillers.Deadline):
+        late(None, 2, {}, {})  # 30 s in: one more would end at 40 s, past 35 s
+    assert late.done == 3 and not late.snapshots
+    clock[0] = 30.0
+    slow_start = distillers.RslProgress(save, tmp_path, "r", 0.0, 64, max_seconds=35.0, clock=lambda: clock[0])
+    slow_start(None, 0, {}, {})  # a first iteration of 30 s (start-up, compiling) is no forecast: it goes on
+
+
+def test_the_curve_finds_the_first_snapshot_at_95_percent_of_the_teacher() -> None:
+    import distillers_table
+
+    snapshots = [{"name": f"r_at{k}", "iterations": k, "env_steps": k * 100, "wall_s": 10.0 * k} for k in (2, 4)]
+    row = {"iterations": 5, "env_steps": 500, "wall_s": 52.0, "device": "A", "snapshots": snapshots}
+    totals = {name: {"success_rate": rate} for name, rate in (("teacher", 0.9), ("r_at2", 0.5), ("r_at4", 0.86))}
+    lines = distillers_table.curve("r", row, {**totals, "r": {"success_rate": 0.88}})
+    assert lines[0] == "r (A):" and len(lines) == 5  # two snapshots, the run's own student, the verdict
+    assert lines[1] == "  2 iterations, 0.00M env steps, 20.0 s: 0.500 (55.6% of the teacher)"
+    assert lines[-1] == "  95% of the teacher at 40.0 s"  # 0.86 >= 0.95 x 0.9
+    short = distillers_table.curve("r", row, {**totals, "r_at4": {"success_rate": 0.8}})  # the run's own: unscored
+    assert short[-1] == "  95% of the teacher not reached in 40.0 s, 0.00M env steps"
+    assert distillers_table.curve("r", {**row, "snapshots": []}, totals) == []  # no snapshots: no curve

@@ -4,8 +4,10 @@ rsl_rl's own ONNX exporter is scored by the CPU suite."""
 
 from __future__ import annotations
 
+import functools
 import pathlib
 import sys
+import time
 
 import jax.numpy as jnp
 import numpy as np
@@ -133,7 +135,12 @@ def test_rsl_rl_ppo_and_distillation_train_on_the_env(vec_env, dummy_teacher: pa
     losses = []
     runner.iteration_callbacks.append(lambda r, it, loss, stats: losses.append(loss["behavior"]))
     times = rsl_runs.iteration_times(runner)  # what benchmarks/distillers.py reads its rollout rate from
+    save = functools.partial(distillers.save_student, cfg["student"], runner, teacher.run)
+    progress = distillers.RslProgress(save, tmp_path, "snap", time.perf_counter(), 8 * 15, every=1)
+    runner.iteration_callbacks.append(progress)  # distillers.py --snapshot-every 1
     runner.learn(2)
+    assert [s["name"] for s in progress.snapshots] == ["snap_at1", "snap_at2"]
+    assert all((tmp_path / s["name"] / "student.pt").is_file() for s in progress.snapshots)
     rollout_s = [rollout for rollout, _ in times]
     assert len(losses) == 2 and all(np.isfinite(losses))
     assert len(times) == 2 and all(t > 0 for pair in times for t in pair)
