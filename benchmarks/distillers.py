@@ -204,6 +204,7 @@ def ours_config(system: str, teacher_dir: str, args, run_dir: pathlib.Path):
 def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) -> dict:
     import shutil
 
+    from student import checkpoint
     from student import train as student_train
 
     run_dir = out / "log" / name
@@ -217,13 +218,35 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
         # the last-iterate ablation is this very run under the other selection rule: same data, same seed
         shutil.copytree(run_dir / "final", out / last_iterate_name(name), dirs_exist_ok=True)
     with open(run_dir / "metrics.csv", newline="") as f:
-        collect_s = [float(r["time/collect_s"]) for r in csv.DictReader(f) if r.get("time/collect_s")]
-    return {
+        rows = list(csv.DictReader(f))
+    collect_s = [float(r["time/collect_s"]) for r in rows if r.get("time/collect_s")]
+    row = {
         "env_steps": float(summary["env_steps"]),
         "wall_s": wall,
         "iterations": cfg.dagger.iterations,
         "collect_samples_per_s": steady_rate(cfg.num_envs * cfg.dagger.rollout_length, collect_s),
     }
+    # the run's clock starts inside student_train.run: snapshots get the few seconds before it, as `wall` has them
+    snapshots = ours_snapshots(rows, args.snapshot_every, name, wall - float(summary["wall_clock_s"]))
+    for snap in snapshots:
+        shutil.copytree(checkpoint.iterate_dir(run_dir, snap["iterate"]), out / snap["name"], dirs_exist_ok=True)
+    return {**row, "snapshots": snapshots} if snapshots else row
+
+
+def ours_snapshots(rows: list[dict], every: int, name: str, offset_s: float) -> list[dict]:
+    """From our run's metrics.csv rows: every `every` DAgger iterations, the iterate it fitted (its raw student,
+    as rsl_rl's snapshots are theirs, not the best-iterate pick) with its env steps and wall-clock."""
+    picked = [r for r in rows if every and r.get("wall_clock_s") and int(float(r["iteration"])) % every == 0]
+    return [
+        {
+            "name": f"{name}_at{int(float(r['iteration']))}",
+            "iterations": int(float(r["iteration"])),
+            "iterate": int(float(r["iterate"])),
+            "env_steps": float(r["env_steps"]),
+            "wall_s": float(r["wall_clock_s"]) + offset_s,
+        }
+        for r in picked
+    ]
 
 
 def last_iterate_name(dagger_name: str) -> str:
@@ -251,7 +274,7 @@ def main() -> None:
         "--snapshot-every",
         type=int,
         default=0,
-        help="rsl_rl rows: save the student every N iterations as OUT_DIR/<name>_at<N*k> (success against wall-clock)",
+        help="save the student every N iterations as OUT_DIR/<name>_at<N*k>, with its wall-clock (rsl_rl's and ours)",
     )
     parser.add_argument(
         "--max-seconds",
@@ -295,7 +318,8 @@ def main() -> None:
             last = out / last_iterate_name(name)
             same = filecmp.cmp(last / "params.msgpack", out / name / "params.msgpack", shallow=False)
             # when the best iterate is the last one the row is the same student: its scores are the dagger row's
-            results[last.name] = {**results[name], "from": name, **({"identical_to": name} if same else {})}
+            rest = {k: v for k, v in results[name].items() if k != "snapshots"}  # (the dagger row's curve)
+            results[last.name] = {**rest, "from": name, **({"identical_to": name} if same else {})}
         results_path.write_text(json.dumps(results, indent=1))  # after every system: a cut-off call keeps the rest
         print(json.dumps({name: results[name]}), flush=True)
 

@@ -129,21 +129,20 @@ SHARE = 0.95  # of the teacher's full-suite success: the bar of "wall-clock to a
 
 def curve(name: str, row: dict, totals: dict[str, dict]) -> list[str]:
     """Success against wall-clock of a run that saved snapshots (distillers.py --snapshot-every): a line per
-    snapshot the suite scored and one for the run's own student, then the first to reach SHARE of the teacher's
-    success, or how far the run got without."""
+    snapshot the suite scored and one for the run's own student (rsl_rl's last iterate, our best), then the first
+    to reach SHARE of the teacher's success, or how far the run got without."""
     teacher = totals.get("teacher", {}).get("success_rate")
     points = list(row.get("snapshots", []))
     if not points:
         return []
-    if points[-1]["iterations"] != row["iterations"]:  # (else its student is the last snapshot)
-        points.append({"name": name, **{k: row[k] for k in ("iterations", "env_steps", "wall_s")}})
+    points.append({"name": name, **{k: row[k] for k in ("iterations", "env_steps", "wall_s")}})  # (the row's own)
     scored = [(p, totals[p["name"]]["success_rate"]) for p in points if p["name"] in totals]
     if not scored or not teacher:
         return []
     shared = f", {row['concurrent']} runs sharing the card" if row.get("concurrent", 1) > 1 else ""
     lines = [f"{name} ({row.get('device', '?')}{shared}):"]
     lines += [
-        f"  {p['iterations']} iterations, {p['env_steps'] / 1e6:.2f}M env steps, {p['wall_s']:.1f} s: "
+        f"  {p['name']}: {p['iterations']} iterations, {p['env_steps'] / 1e6:.2f}M env steps, {p['wall_s']:.1f} s: "
         f"{rate:.3f} ({rate / teacher:.1%} of the teacher)"
         for p, rate in scored
     ]

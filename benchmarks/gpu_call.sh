@@ -19,7 +19,7 @@
 #                    $OUT/distillers.tar: distillers.json and each finished system's student
 #                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm;
 #                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order; PARALLEL=k: k at a time;
-#                    `--snapshot-every N` saves an rsl_rl row's student every N iterations, brought back beside it)
+#                    `--snapshot-every N` saves a row's student every N iterations (rsl_rl's, ours), brought back too)
 #   rsl_ppo MINUTES  rsl_rl's PPO teacher peer (benchmarks/rsl_ppo.py) for MINUTES, resuming the run carried in
 #                    .carry/rsl_ppo if there is one (PPO_FLAGS: extra flags), bringing back $OUT/rsl_ppo.tar: its
 #                    checkpoint, terrain, metrics.csv and policy.onnx (carry that folder, unpacked, into the next call)

@@ -109,8 +109,21 @@ def test_the_curve_finds_the_first_snapshot_at_95_percent_of_the_teacher() -> No
     totals = {name: {"success_rate": rate} for name, rate in (("teacher", 0.9), ("r_at2", 0.5), ("r_at4", 0.86))}
     lines = distillers_table.curve("r", row, {**totals, "r": {"success_rate": 0.88}})
     assert lines[0] == "r (A):" and len(lines) == 5  # two snapshots, the run's own student, the verdict
-    assert lines[1] == "  2 iterations, 0.00M env steps, 20.0 s: 0.500 (55.6% of the teacher)"
+    assert lines[1] == "  r_at2: 2 iterations, 0.00M env steps, 20.0 s: 0.500 (55.6% of the teacher)"
+    assert lines[3].startswith("  r: 5 iterations")
     assert lines[-1] == "  95% of the teacher at 40.0 s"  # 0.86 >= 0.95 x 0.9
     short = distillers_table.curve("r", row, {**totals, "r_at4": {"success_rate": 0.8}})  # the run's own: unscored
     assert short[-1] == "  95% of the teacher not reached in 40.0 s, 0.00M env steps"
     assert distillers_table.curve("r", {**row, "snapshots": []}, totals) == []  # no snapshots: no curve
+
+
+def test_our_snapshots_are_the_raw_iterates_on_the_runs_clock() -> None:
+    rows = [{"iteration": "0", "iterate": "1", "wall_clock_s": "", "env_steps": ""}]
+    rows += [{"iteration": f"{i}.0", "iterate": str(i + 1), "wall_clock_s": str(10.0 * i), "env_steps": str(100 * i)}
+             for i in range(1, 6)]  # fmt: skip
+    snaps = distillers.ours_snapshots(rows, 2, "ours_dagger_s1", offset_s=3.0)
+    assert [(s["name"], s["iterate"], s["env_steps"], s["wall_s"]) for s in snaps] == [
+        ("ours_dagger_s1_at2", 3, 200.0, 23.0),
+        ("ours_dagger_s1_at4", 5, 400.0, 43.0),
+    ]
+    assert distillers.ours_snapshots(rows, 0, "x", 0.0) == []
