@@ -335,8 +335,11 @@ class FinetuneConfig:
     """Passes over each update's batch."""
     num_minibatches: int = 4
     """Minibatches per epoch."""
-    learning_rate: float = 1e-4
-    """Initial Adam learning rate, then adapted by the KL as the teacher's PPO does (rsl_rl's rule)."""
+    learning_rate: float = 1e-6
+    """Initial Adam learning rate, then adapted by the KL as the teacher's PPO does (rsl_rl's rule). From the shipped
+    student (64-env CPU run), the first actor update's KL was 2.39 at 1e-4, 240 times the target (the rule, acting per
+    minibatch, then cut the rate to its floor within that update), 0.043 at 1e-5 and 0.022 at 1e-6, which is what
+    every later update gives from any start (0.01-0.025, the rate at 1e-7-3.4e-7)."""
     desired_kl: float = 0.01
     """KL target of the learning-rate rule."""
     min_learning_rate: float = 1e-7
