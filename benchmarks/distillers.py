@@ -104,7 +104,8 @@ def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path, name:
     runner.load(str(rsl_teacher.convert(teacher_dir, out / "log" / "teacher.pt")))
     times = rsl_runs.iteration_times(runner)
     save = functools.partial(save_student, cfg["student"], runner, teacher.run)
-    progress = RslProgress(save, out, name, t0, args.num_envs * steps_per_env, args.snapshot_every, args.max_seconds)
+    per_iteration = args.num_envs * steps_per_env  # env steps
+    progress = RslProgress(save, out, name, t0, per_iteration, args.snapshot_every, args.max_seconds)
     runner.iteration_callbacks.append(progress)
     try:
         runner.learn(iterations, init_at_random_ep_len=True)
@@ -114,10 +115,10 @@ def run_rsl(kind: str, teacher_dir: str, teacher, args, out: pathlib.Path, name:
     collect_s = [rollout for rollout, _ in times]
     save(out / name)
     row = {
-        "env_steps": progress.done * args.num_envs * steps_per_env,
+        "env_steps": progress.done * per_iteration,
         "wall_s": wall,
         "iterations": progress.done,
-        "collect_samples_per_s": steady_rate(args.num_envs * steps_per_env, collect_s),
+        "collect_samples_per_s": steady_rate(per_iteration, collect_s),
         "epochs": args.rsl_epochs,
         "obs_normalization": args.rsl_normalize,
     }
@@ -236,16 +237,17 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
 def ours_snapshots(rows: list[dict], every: int, name: str, offset_s: float) -> list[dict]:
     """From our run's metrics.csv rows: every `every` DAgger iterations, the iterate it fitted (its raw student,
     as rsl_rl's snapshots are theirs, not the best-iterate pick) with its env steps and wall-clock."""
-    picked = [r for r in rows if every and r.get("wall_clock_s") and int(float(r["iteration"])) % every == 0]
+    timed = [(int(float(r["iteration"])), r) for r in rows if every and r.get("wall_clock_s")]
     return [
         {
-            "name": f"{name}_at{int(float(r['iteration']))}",
-            "iterations": int(float(r["iteration"])),
+            "name": f"{name}_at{i}",
+            "iterations": i,
             "iterate": int(float(r["iterate"])),
             "env_steps": float(r["env_steps"]),
             "wall_s": float(r["wall_clock_s"]) + offset_s,
         }
-        for r in picked
+        for i, r in timed
+        if i % every == 0
     ]
 
 
