@@ -265,7 +265,8 @@ if [ -n "${EVAL:-}" ]; then
   host_eval $run/eval "$newest" $with
   python3 -c "import json, sys; t = [r['success_rate'] for r in json.load(open(sys.argv[1]))['totals']]
 sys.exit(0 if len(t) == 2 and t[0] > t[1] else 1)" $run/eval/suite.json 2>/dev/null && echo "$newest" > $run/BETTER
-  echo "BETTER: $(cat $run/BETTER 2>/dev/null || echo no)" | tee -a "$log"
+  if [ -n "$with" ]; then echo "BETTER: $(cat $run/BETTER 2>/dev/null || echo no)" | tee -a "$log"
+  else echo "BETTER: not compared (EVAL_WITH=none), no BETTER file" | tee -a "$log"; fi
 fi
 (cd $run && tar cf "$OUT/teacher.tar" LATEST "$(cat LATEST)" metrics.csv $(ls -d eval/suite.json 2>/dev/null))
 tar tvf "$OUT/teacher.tar" | tee -a "$log"
