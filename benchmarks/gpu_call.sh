@@ -15,8 +15,9 @@
 #   resume MINUTES   continue the teacher run carried in .carry/run (teacher.tar unpacked) for MINUTES minutes
 #                    (both: EVAL scores the new checkpoint against EVAL_WITH on this machine's CPUs, see below)
 #   distillers SECS  benchmarks/distillers.py for each of SYSTEMS (default: rsl_mlp rsl_rnn ours_dagger) from
-#                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back one file,
-#                    $OUT/distillers.tar: distillers.json and each finished system's student
+#                    TEACHER (default checkpoints/teacher), all within SECS seconds, bringing back
+#                    $OUT/distillers.tar (distillers_1.tar, _2, ... over 15 MiB): distillers.json and each finished
+#                    system's student
 #                    (DISTILL_FLAGS: extra flags, e.g. --seed 1 --budget 12288000, or --rsl-normalize --tag _norm;
 #                    or JOBS, one "SYSTEM FLAGS" per ';'-separated entry, run in order; PARALLEL=k: k at a time;
 #                    `--snapshot-every N` saves a row's student every N iterations (rsl_rl's, ours), brought back too)
@@ -70,6 +71,27 @@ host_eval() {  # host_eval OUT_DIR POLICY...: the CPU suite (EVAL's flags) on th
   [ -n "${EVAL:-}" ] || return 0
   JAX_PLATFORMS=cpu timeout ${EVAL_SECONDS:-240} python3 train.py eval --policy "$@" --workers $(( $(nproc) - 1 )) \
     --out-dir "$dir" $EVAL 2>&1 | grep -E "success|error|Error|^eval:" | tee -a "$log"  # (eval: its own refusals)
+}
+pack() {  # pack NAME DIR PATH...: DIR's PATHs into $OUT/NAME.tar, or NAME_1.tar, NAME_2.tar, ... where one tar
+  # would be over 15 MiB: a file over 16 MiB never comes back from the device (seven 2.6 MB students with snapshots
+  # were lost so). A path is never split; the order is kept, so the first tar holds distillers.json.
+  python3 - "$OUT" "$@" <<'PY'
+import pathlib, sys, tarfile
+out, name, root, *paths = sys.argv[1:]
+root, limit = pathlib.Path(root), 15 * 2**20
+size = lambda p: sum(f.stat().st_size for f in [p, *p.rglob("*")] if f.is_file())  # noqa: E731
+groups, total = [[]], 0
+for p in paths:
+    s = size(root / p)
+    if groups[-1] and total + s > limit:
+        groups, total = [*groups, []], 0
+    groups[-1].append(p)
+    total += s
+for i, group in enumerate(groups, 1):
+    with tarfile.open(f"{out}/{name}.tar" if len(groups) == 1 else f"{out}/{name}_{i}.tar", "w") as t:
+        for p in group:
+            t.add(root / p, arcname=p)
+PY
 }
 run_jobs() {  # run_jobs LAUNCH K DEADLINE JOB...: `LAUNCH INDEX SECONDS_LEFT WORDS...` for each non-empty JOB (its
   # words), K at a time in the background, none started with 30 s or less to DEADLINE; returns when all have ended
@@ -175,8 +197,8 @@ for f in sorted(d.glob('j*/distillers.json'), key=lambda f: int(f.parent.name[1:
   for j in $d/j*/; do mv $(ls -d "$j"rsl_* "$j"brax_bc* "$j"ours_* 2>/dev/null) $d/ 2>/dev/null; done
   students=$(ls -d $d/rsl_* $d/brax_bc* $d/ours_* 2>/dev/null)
   [ -n "$students" ] && host_eval $d/eval $students  # (EVAL: as in finetune mode below)
-  (cd $d && tar cf "$OUT/distillers.tar" $(ls -d distillers.json rsl_* brax_bc* ours_* eval/suite.json 2>/dev/null))
-  tar tvf "$OUT/distillers.tar" | tee -a "$log"
+  pack distillers $d $(cd $d && ls -d distillers.json eval/suite.json rsl_* brax_bc* ours_* 2>/dev/null)
+  for t in "$OUT"/distillers*.tar; do tar tvf "$t"; done | tee -a "$log"
   exit 0
 fi
 if [ "$mode" = rsl_ppo ]; then
