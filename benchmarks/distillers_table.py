@@ -6,7 +6,8 @@ card (wall-clock and rates compare only within a card).
 Usage: python benchmarks/distillers_table.py --runs A/distillers.json B/distillers.json \\
            --full FULL_A/suite.json FULL_B/suite.json [--default DEF/suite.json] [--card "NVIDIA H200"]
 Runs with snapshots (distillers.py --snapshot-every) also get their success against wall-clock, from the snapshots
-the full-suite files score, and the wall-clock at which they first reach 95% of the teacher's success.
+the full-suite files score, and the wall-clock at which they first reach 95% of the teacher's success (--shares:
+other shares beside or instead of it).
 """
 
 from __future__ import annotations
@@ -124,13 +125,13 @@ def table(runs: dict[str, dict], full: dict[str, dict], default: dict[str, dict]
     return lines
 
 
-SHARE = 0.95  # of the teacher's full-suite success: the bar of "wall-clock to a student at 95% of the teacher"
+SHARES = (0.95,)  # of the teacher's full-suite success: the bar of "wall-clock to a student at 95% of the teacher"
 
 
-def curve(name: str, row: dict, totals: dict[str, dict]) -> list[str]:
+def curve(name: str, row: dict, totals: dict[str, dict], shares: tuple[float, ...] = SHARES) -> list[str]:
     """Success against wall-clock of a run that saved snapshots (distillers.py --snapshot-every): a line per
-    snapshot the suite scored and one for the run's own student (rsl_rl's last iterate, our best), then the first
-    to reach SHARE of the teacher's success, or how far the run got without."""
+    snapshot the suite scored and one for the run's own student (rsl_rl's last iterate, our best), then for each of
+    `shares` the first to reach that share of the teacher's success, or how far the run got without."""
     teacher = totals.get("teacher", {}).get("success_rate")
     points = list(row.get("snapshots", []))
     if not points:
@@ -146,12 +147,15 @@ def curve(name: str, row: dict, totals: dict[str, dict]) -> list[str]:
         f"{rate:.3f} ({rate / teacher:.1%} of the teacher)"
         for p, rate in scored
     ]
-    first = next((p for p, rate in scored if rate >= SHARE * teacher), None)
     last = scored[-1][0]
-    if first:
-        return [*lines, f"  {SHARE:.0%} of the teacher at {first['wall_s']:.1f} s"]
-    reach = f"{last['wall_s']:.1f} s, {last['env_steps'] / 1e6:.2f}M env steps"
-    return [*lines, f"  {SHARE:.0%} of the teacher not reached in {reach}"]
+    for share in shares:
+        first = next((p for p, rate in scored if rate >= share * teacher), None)
+        if first:
+            lines.append(f"  {share:.0%} of the teacher at {first['wall_s']:.1f} s")
+        else:
+            reach = f"{last['wall_s']:.1f} s, {last['env_steps'] / 1e6:.2f}M env steps"
+            lines.append(f"  {share:.0%} of the teacher not reached in {reach}")
+    return lines
 
 
 def main() -> None:
@@ -160,6 +164,9 @@ def main() -> None:
     parser.add_argument("--full", nargs="+", required=True, help="suite.json files of `train.py eval --full`")
     parser.add_argument("--default", nargs="*", default=[], help="suite.json files of the default suite")
     parser.add_argument("--card", default="NVIDIA H200", help="the card whose runs give the speed columns")
+    parser.add_argument(
+        "--shares", nargs="+", type=float, default=list(SHARES), help="shares of the teacher's success to time"
+    )
     args = parser.parse_args()
     runs: dict[str, dict] = {}
     for path in args.runs:
@@ -167,7 +174,7 @@ def main() -> None:
     full = merge_totals(args.full)
     print("\n".join(table(runs, full, merge_totals(args.default), args.card)))
     for name, row in runs.items():  # success against wall-clock, for the runs with snapshots the suite scored
-        lines = curve(name, row, full)
+        lines = curve(name, row, full, tuple(args.shares))
         if lines:
             print("\n" + "\n".join(lines))
 

@@ -114,6 +114,8 @@ def test_the_curve_finds_the_first_snapshot_at_95_percent_of_the_teacher() -> No
     assert lines[-1] == "  95% of the teacher at 40.0 s"  # 0.86 >= 0.95 x 0.9
     short = distillers_table.curve("r", row, {**totals, "r_at4": {"success_rate": 0.8}})  # the run's own: unscored
     assert short[-1] == "  95% of the teacher not reached in 40.0 s, 0.00M env steps"
+    both = distillers_table.curve("r", row, {**totals, "r_at4": {"success_rate": 0.8}}, shares=(0.95, 0.5))
+    assert both[-2:] == [short[-1], "  50% of the teacher at 20.0 s"]  # one verdict per share, in their order
     assert distillers_table.curve("r", {**row, "snapshots": []}, totals) == []  # no snapshots: no curve
 
 
