@@ -73,8 +73,8 @@ host_eval() {  # host_eval OUT_DIR POLICY...: the CPU suite (EVAL's flags) on th
     --out-dir "$dir" $EVAL 2>&1 | grep -E "success|error|Error|^eval:" | tee -a "$log"  # (eval: its own refusals)
 }
 pack() {  # pack NAME DIR PATH...: DIR's PATHs into $OUT/NAME.tar, or NAME_1.tar, NAME_2.tar, ... where one tar
-  # would be over 15 MiB: a file over 16 MiB never comes back from the device (seven 2.6 MB students with snapshots
-  # were lost so). A path is never split; the order is kept, so the first tar holds distillers.json.
+  # would be over 15 MiB: a file over 16 MiB never comes back from the device (a run with snapshots: seven 2.6 MB
+  # students, 18.5 MB in one tar, did not). A path is never split; the order is kept (distillers.json sorts first).
   python3 - "$OUT" "$@" <<'PY'
 import pathlib, sys, tarfile
 out, name, root, *paths = sys.argv[1:]
@@ -285,9 +285,10 @@ if [ -n "${EVAL:-}" ]; then
   # (EVAL_WITH=none: the new checkpoint alone, e.g. when its observation layout differs from every shipped teacher's)
   with=${EVAL_WITH:-checkpoints/teacher}; [ "$with" = none ] && with=""
   host_eval $run/eval "$newest" $with
-  python3 -c "import json, sys; t = [r['success_rate'] for r in json.load(open(sys.argv[1]))['totals']]
+  if [ -n "$with" ]; then
+    python3 -c "import json, sys; t = [r['success_rate'] for r in json.load(open(sys.argv[1]))['totals']]
 sys.exit(0 if len(t) == 2 and t[0] > t[1] else 1)" $run/eval/suite.json 2>/dev/null && echo "$newest" > $run/BETTER
-  if [ -n "$with" ]; then echo "BETTER: $(cat $run/BETTER 2>/dev/null || echo no)" | tee -a "$log"
+    echo "BETTER: $(cat $run/BETTER 2>/dev/null || echo no)" | tee -a "$log"
   else echo "BETTER: not compared (EVAL_WITH=none), no BETTER file" | tee -a "$log"; fi
 fi
 (cd $run && tar cf "$OUT/teacher.tar" LATEST "$(cat LATEST)" metrics.csv $(ls -d eval/suite.json 2>/dev/null))
