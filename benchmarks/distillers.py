@@ -237,7 +237,9 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
 def ours_snapshots(rows: list[dict], every: int, name: str, offset_s: float) -> list[dict]:
     """From our run's metrics.csv rows: every `every` DAgger iterations, the iterate it fitted (its raw student,
     as rsl_rl's snapshots are theirs, not the best-iterate pick) with its env steps and wall-clock."""
-    timed = [(int(float(r["iteration"])), r) for r in rows if every and r.get("wall_clock_s")]
+    if not every:
+        return []
+    timed = [(int(float(r["iteration"])), r) for r in rows if r.get("wall_clock_s")]
     return [
         {
             "name": f"{name}_at{i}",
