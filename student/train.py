@@ -1,12 +1,13 @@
 """The DAgger loop: the one impure function around the pure pieces of student/dagger.py.
 
-`run(cfg)` compiles every program before the first iteration, then per iteration collects, scores, aggregates,
-fits and evaluates (the steps of student/dagger.py's docstring), writes the iterate and the resume state, and
-at the end hands the rows to student/report.py. It is NOT jittable.
+`run(cfg)` starts compiling every program at once (each call waits for its own), then per iteration collects,
+scores, aggregates, fits and evaluates (the steps of student/dagger.py's docstring), writes the iterate and the
+resume state, and at the end hands the rows to student/report.py. It is NOT jittable.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 import time
@@ -113,43 +114,69 @@ def make_programs(fns: DaggerFns, cfg: StudentRun, env: envs.Go1Env, mesh: Mesh 
     )
 
 
-def compile_programs(fns: DaggerFns, progs: Programs, k_init: jax.Array, score_batch: int) -> dict[str, float]:
-    """Compile every jitted function of the loop before it starts, all at once, one thread each; returns the
-    seconds it took (`time/compile_s`) and each program's own (`time/compile/<name>_s`, overlapping: the longest
-    is what to shorten). The two rollouts (collect and the task rollout) each compile their own env step, which
-    dominates start-up; XLA's compiler runs without the GIL, so threads overlap those parts (the 2-core CPU smoke
-    run starts 11.5 s sooner; on an H100 start-up stays ~60 s: see benchmarks/RESULTS.md). Lowering with the
-    arguments' shapes (jax.eval_shape, nothing runs) fills each function's jit cache: the loop's first calls
-    then run at once. (The small ones are jitted too: run eagerly, each of their ops would compile on its own.)"""
+def compile_programs(
+    fns: DaggerFns, progs: Programs, k_init: jax.Array, score_batch: int
+) -> tuple[Programs, Callable[[], dict[str, float]]]:
+    """Start compiling every jitted function of the loop at once, one thread each, and return the programs, each
+    of which waits for its own compile at its calls, with `compiled()`: the seconds of each program compiled so
+    far (`time/compile/<name>_s`, overlapping: the longest is what to shorten) and, once all are, the seconds
+    until the last was done (`time/compile_s`). The loop starts as soon as its first programs are ready; the
+    task rollout, which compiles longest and is first needed at the first scoring, goes on compiling beside the
+    first iterations. The two rollouts (collect and the task rollout) each compile their own env step, which
+    dominates start-up; XLA's compiler runs without the GIL, so threads overlap those parts. Lowering with the
+    arguments' shapes (jax.eval_shape, nothing runs) fills each function's jit cache: a program's first call
+    after its compile runs at once. (The small ones are jitted too: run eagerly, each of their ops would compile
+    on its own.)"""
     t = time.perf_counter()
     key, beta_i = jax.eval_shape(lambda: k_init), jax.ShapeDtypeStruct((), jnp.float32)
     fs, rs = jax.eval_shape(fns.init, k_init)
     segments = jax.eval_shape(fns.collect, fs.params, rs, key, beta_i)[1]
     train, hold = jax.eval_shape(fns.split, segments)
     data, holdout = jax.eval_shape(progs.new_buffers)
-    jobs = {
-        "init": (progs.init, (k_init,)),
-        "collect": (progs.collect, (fs.params, rs, key, beta_i)),
-        "fit": (progs.fit, (fs, data, key)),
-        "task": (progs.task, ([fs.params] * score_batch, key, jax.ShapeDtypeStruct((score_batch,), jnp.bool_))),
-        "add": (progs.add, (data, train, key)),
-        "add_heldout": (progs.add, (holdout, hold, key)),
-        "loss_on_policy": (progs.loss_on, (fs.params, jax.eval_shape(segment_buffer, train), key, progs.on_frames)),
-        "loss_heldout": (progs.loss_on, (fs.params, holdout, key, LOSS_FRAMES)),
-        "split": (progs.split, (segments,)),
-        "regret_set": (progs.regret_set, (hold,)),
-        "finite": (progs.finite, (fs.params,)),
+    jobs = {  # job name: (program field, its arguments' shapes)
+        "init": ("init", (k_init,)),
+        "collect": ("collect", (fs.params, rs, key, beta_i)),
+        "fit": ("fit", (fs, data, key)),
+        "task": ("task", ([fs.params] * score_batch, key, jax.ShapeDtypeStruct((score_batch,), jnp.bool_))),
+        "add": ("add", (data, train, key)),
+        "add_heldout": ("add", (holdout, hold, key)),
+        "loss_on_policy": ("loss_on", (fs.params, jax.eval_shape(segment_buffer, train), key, progs.on_frames)),
+        "loss_heldout": ("loss_on", (fs.params, holdout, key, LOSS_FRAMES)),
+        "split": ("split", (segments,)),
+        "regret_set": ("regret_set", (hold,)),
+        "finite": ("finite", (fs.params,)),
     }
+    times: dict[str, float] = {}
+    ends: list[float] = []
 
-    def compile_one(f: Callable, args: tuple) -> float:
+    def compile_one(name: str, f: Callable, args: tuple) -> None:
         start = time.perf_counter()
         f.lower(*args).compile()
-        return time.perf_counter() - start
+        end = time.perf_counter()
+        times[f"time/compile/{name}_s"] = end - start
+        ends.append(end)  # (after its time: compiled() reads both)
 
-    with ThreadPoolExecutor(max_workers=len(jobs)) as pool:
-        futures = {name: pool.submit(compile_one, f, a) for name, (f, a) in jobs.items()}
-        each = {f"time/compile/{name}_s": done.result() for name, done in futures.items()}
-    return {"time/compile_s": time.perf_counter() - t, **each}
+    pool = ThreadPoolExecutor(max_workers=len(jobs))
+    futures = {name: pool.submit(compile_one, name, getattr(progs, field), a) for name, (field, a) in jobs.items()}
+    pool.shutdown(wait=False)  # (its threads end as their compiles do)
+
+    def after_compile(field: str) -> Callable:
+        f, own = getattr(progs, field), [futures[n] for n, (fld, _) in jobs.items() if fld == field]
+
+        def call(*args: Any) -> Any:
+            for future in own:
+                future.result()  # (a compile's error is raised here, at the program's call)
+            return f(*args)
+
+        return call
+
+    def compiled() -> dict[str, float]:
+        if len(ends) == len(jobs):
+            return {"time/compile_s": max(ends) - t, **times}
+        return dict(times)
+
+    fields = {field for field, _ in jobs.values()}
+    return dataclasses.replace(progs, **{field: after_compile(field) for field in fields}), compiled
 
 
 TEACHER = -1  # the row index of the teacher's own task rollout among the pending ones (see score_pending)
@@ -223,7 +250,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
 
     key = jax.random.PRNGKey(cfg.seed)
     key, k_init = jax.random.split(key)
-    compile_times = compile_programs(fns, progs, k_init, d.score_batch)
+    progs, compiled = compile_programs(fns, progs, k_init, d.score_batch)
     fs, rs = progs.init(k_init)
     data, holdout = progs.new_buffers()
     eval_key = jax.random.PRNGKey(cfg.seed + 7919)  # the same held-out task rollout for every iterate
@@ -248,7 +275,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         pending.insert(0, (TEACHER, fs.params))
 
     if start == 1:
-        rows.append({"iteration": 0, "iterate": 1, **compile_times})
+        rows.append({"iteration": 0, "iterate": 1, **compiled()})
         if writer:
             checkpoint.save_iterate(run_dir, 1, cfg, teacher.run, fs.params, rows[-1])
         pending.append((0, fs.params))
@@ -307,6 +334,8 @@ def run(cfg: StudentRun) -> dict[str, Any]:
                 "from it)"
             )
         rows[-1] = row
+        if start == 1:  # (the compile seconds so far; all by the last iteration, whose scoring needs the last)
+            rows[0].update(compiled())
         try:
             state = (fs, rs, data, holdout, key, regret_sets)
             state = sharding.host(state) if jax.process_count() > 1 else state  # (all processes gather)
