@@ -16,7 +16,7 @@ from envs.config import EnvConfig, check_proportions
 Mode = Literal["dagger", "bc"]
 Levels = Literal["uniform", "curriculum"]
 BetaSchedule = Literal["indicator", "exponential", "linear", "constant"]
-FitDtype = Literal["float32", "bfloat16"]
+FitDtype = Literal["auto", "float32", "bfloat16"]
 
 
 @dataclass(frozen=True)
@@ -121,11 +121,12 @@ class DaggerConfig:
     """eta of the proximal term eta ||theta - theta_i||^2 (the regularized leader of FTRL); 0 = plain FTL."""
     max_grad_norm: float = 1.0
     """Global gradient-norm clip."""
-    fit_dtype: FitDtype = "float32"
+    fit_dtype: FitDtype = "auto"
     """Compute dtype of the fit's forward and backward passes: `bfloat16` casts the weights and the standardized
     windows to it inside each SGD step (mixed precision: the weights, their gradients, Adam's moments and the
     loss stay float32). The rollouts, the scores, the held-out loss and the saved student are float32 either
-    way."""
+    way. `auto`: bfloat16 on an accelerator (half an H100's fit time, students as good: benchmarks/RESULTS.md),
+    float32 on a CPU (where XLA's bfloat16 matmuls are slower)."""
     eval_envs: int = 512
     """Envs of the held-out task rollout that scores every iterate (student alone, deterministic)."""
     eval_steps: int = 500

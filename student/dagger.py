@@ -98,6 +98,11 @@ def module_labels(weights: dict) -> dict:
     return {"params": {name: jax.tree.map(lambda _, n=name: n, sub) for name, sub in weights["params"].items()}}
 
 
+def fit_in_bfloat16(fit_dtype: str, backend: str) -> bool:
+    """Whether the fit computes in bfloat16: dagger.fit_dtype, `auto` resolved by the JAX backend."""
+    return fit_dtype == "bfloat16" or (fit_dtype == "auto" and backend != "cpu")
+
+
 def make_dagger(
     env: envs.Go1Env, teacher: Teacher, run: StudentRun, layout: Callable[[Any, int], Any] = lambda tree, n: tree
 ) -> DaggerFns:
@@ -107,7 +112,8 @@ def make_dagger(
     h, proprio = n.history_len, env.obs_sizes["proprio"]
     net = networks.make_network(n, teacher.run.network, env.action_size, env.cfg)
     apply = networks.make_apply(net)
-    fit_apply = networks.make_apply(net, jnp.bfloat16) if d.fit_dtype == "bfloat16" else apply  # (SGD steps only)
+    half = fit_in_bfloat16(d.fit_dtype, jax.default_backend())
+    fit_apply = networks.make_apply(net, jnp.bfloat16) if half else apply  # (the SGD steps only)
     n_hold = int(math.ceil(d.holdout_fraction * run.num_envs))
     n_train = run.num_envs - n_hold
     frames_per_iteration = n_train * d.rollout_length

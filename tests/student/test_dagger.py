@@ -96,7 +96,8 @@ def test_a_bfloat16_fit_keeps_float32_weights_and_fits_as_float32_does(dummy_tea
     run = resolved(dummy_teacher, pathlib.Path("unused"))
     teacher = teacher_ckpt.load_teacher(dummy_teacher)
     env = envs.Go1Env(teacher.run.env)
-    fns = dagger.make_dagger(env, teacher, run)
+    full = dataclasses.replace(run, dagger=dataclasses.replace(run.dagger, fit_dtype="float32"))
+    fns = dagger.make_dagger(env, teacher, full)
     fs, _ = jax.jit(fns.init)(jax.random.PRNGKey(0))
     data = synthetic_buffer(run, env, teacher.run.network.latent_size)
     half = dataclasses.replace(run, dagger=dataclasses.replace(run.dagger, fit_dtype="bfloat16"))
@@ -109,6 +110,10 @@ def test_a_bfloat16_fit_keeps_float32_weights_and_fits_as_float32_does(dummy_tea
     np.testing.assert_allclose(float(metrics["loss/train"]), float(want["loss/train"]), rtol=0.05)
     with pytest.raises(ConfigError, match=r"dagger\.fit_dtype"):
         validate(dataclasses.replace(run, dagger=dataclasses.replace(run.dagger, fit_dtype="float16")))
+    # the default, auto: bfloat16 on an accelerator, float32 on a CPU (where bfloat16's matmuls are slower)
+    assert run.dagger.fit_dtype == "auto"
+    assert [dagger.fit_in_bfloat16("auto", b) for b in ("cpu", "gpu", "tpu")] == [False, True, True]
+    assert not dagger.fit_in_bfloat16("float32", "gpu") and dagger.fit_in_bfloat16("bfloat16", "cpu")
 
 
 def test_frozen_head_keeps_the_teachers_policy_and_trains_the_encoder(dummy_teacher: pathlib.Path) -> None:
