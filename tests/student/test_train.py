@@ -25,9 +25,10 @@ def test_the_cli_run_writes_its_outputs(distilled: dict) -> None:
     assert len(distilled["rows"]) == DISTILL_ITERATIONS + 1  # row 0 scores the initial student
 
 
-def test_the_loops_programs_compile_once_before_it_starts(distilled: dict) -> None:
-    # student/train.py's compile_programs compiles them up front (in parallel); a loop call that compiled again
-    # would mean the shapes given to the up-front compile differ from the loop's, and the start-up saving is lost.
+def test_the_loops_programs_compile_once(distilled: dict) -> None:
+    # student/train.py's compile_programs compiles them all at once (in parallel, each call waiting for its own);
+    # a loop call that compiled again would mean the shapes given to those compiles differ from the loop's, or a
+    # call did not wait, and the start-up saving is lost.
     # (The CLI run logs every compile, JAX_LOG_COMPILES=1; a program loaded from JAX's cache is logged the same way.)
     for name in ("init", "collect", "fit", "task_rollout", "split"):
         assert distilled["compiled"][name] == 1, (name, distilled["compiled"])
