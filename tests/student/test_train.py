@@ -37,6 +37,7 @@ def test_the_loops_programs_compile_once(distilled: dict) -> None:
     each = {k: float(v) for k, v in rows[0].items() if k.startswith("time/compile/")}
     assert {"time/compile/collect_s", "time/compile/task_s", "time/compile/fit_s"} <= set(each)
     assert 0 < max(each.values()) <= total  # (the programs compile side by side: the longest bounds the whole)
+    assert float(rows[0]["fit/bfloat16"]) == 0.0  # (dagger.fit_dtype auto on a CPU: float32)
     for r in rows[1:]:
         parts = sum(float(r[k]) for k in ("time/collect_s", "time/fit_s", "time/eval_s"))
         assert 0 < parts <= float(r["wall_clock_s"])
