@@ -73,6 +73,7 @@ class DaggerFns:
     split: Callable
     n_train: int  # envs whose frames are trained on; the rest are held out
     label_size: int  # width of a frame's latent label: the teacher's latent, then the auxiliary targets
+    fit_bfloat16: bool  # whether fit's SGD steps compute in bfloat16 (dagger.fit_dtype, `auto` resolved)
 
 
 def check_teacher_matches_env(teacher: Teacher, env_cfg: envs.EnvConfig, path: str) -> None:
@@ -296,6 +297,7 @@ def make_dagger(
         split=split,
         n_train=n_train,
         label_size=latent_size + sum(networks.aux_size(name, env.cfg) for name in aux),
+        fit_bfloat16=half,
     )
 
 

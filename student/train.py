@@ -36,7 +36,6 @@ from student.dagger import (
     FitState,
     RolloutState,
     check_teacher_matches_env,
-    fit_in_bfloat16,
     make_dagger,
     segment_buffer,
 )
@@ -276,8 +275,7 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         pending.insert(0, (TEACHER, fs.params))
 
     if start == 1:
-        half = fit_in_bfloat16(d.fit_dtype, jax.default_backend())  # (what dagger.fit_dtype `auto` resolved to)
-        rows.append({"iteration": 0, "iterate": 1, "fit/bfloat16": float(half), **compiled()})
+        rows.append({"iteration": 0, "iterate": 1, "fit/bfloat16": float(fns.fit_bfloat16), **compiled()})
         if writer:
             checkpoint.save_iterate(run_dir, 1, cfg, teacher.run, fs.params, rows[-1])
         pending.append((0, fs.params))
