@@ -44,3 +44,14 @@ def test_a_state_saved_before_the_disagreement_field_still_restores() -> None:
     for d in (restored["buffer"], restored["holdout"], restored["regret"]["0"]):
         back = flax.serialization.from_state_dict(buf, d)
         np.testing.assert_array_equal(np.asarray(back.data.priority), np.zeros((3, 4), np.float32))
+
+
+def test_resuming_on_another_backend_says_when_auto_changes_the_fit_dtype() -> None:
+    """dagger.fit_dtype auto is bfloat16 on a GPU and float32 on a CPU: a run moved between them is told."""
+    gpu_run = {"rows": [{"iteration": 0, "fit/bfloat16": 1.0}]}
+    note = resume.fit_dtype_note(StudentRun(), gpu_run, "cpu")
+    assert note is not None and "fits so far were bfloat16, its next ones will be float32" in note
+    assert resume.fit_dtype_note(StudentRun(), gpu_run, "gpu") is None  # the same resolution: nothing to say
+    assert resume.fit_dtype_note(StudentRun(), {"rows": [{"iteration": 0}]}, "cpu") is None  # before the record
+    explicit = StudentRun(dagger=DaggerConfig(fit_dtype="bfloat16"))
+    assert resume.fit_dtype_note(explicit, gpu_run, "cpu") is None
