@@ -131,11 +131,12 @@ class DaggerConfig:
     """Envs of the held-out task rollout that scores every iterate (student alone, deterministic)."""
     eval_steps: int = 500
     """Steps of that rollout (10 s)."""
-    score_batch: int = 8
+    score_batch: int = 9
     """Iterates scored together by one held-out task rollout, vmapped over their parameters (the same initial
     states and maps for each, so the scores are those of one rollout per iterate). An H100 steps 8 x 512 envs
     in 6 s where one 512-env rollout takes 2 s; a CPU gains nothing, so 1 is the CPU's best. Scores arrive
-    every score_batch iterates (and at the end of the run)."""
+    every score_batch iterates (and at the end of the run). 9: the 17 rows of 15 iterations (pi_1..pi_16 and
+    the teacher's bar) take two rollouts, not three (7 s less of an H100 run: benchmarks/RESULTS.md)."""
     regret_segments: int = 64
     """Held-out segments kept per iteration to fill the loss matrix L[i, j] (iterate j on D_i)."""
 
