@@ -42,7 +42,8 @@
 #                    prio --dagger.priority 0.6"), PARALLEL=k at a time (default 2), from TEACHER (default
 #                    checkpoints/teacher), 15 iterations each, bringing back $OUT/NAME.tar per run as student mode
 #                    does (at most 6 runs: a call brings back 8 files); their wall-clocks are not solo figures
-#                    (PARALLEL=3 on an 80 GB H100: one of the three ran out of GPU memory in its fit; 2 fit)
+#                    (PARALLEL=3 on an 80 GB H100: one of three float32 students ran out of GPU memory in its fit,
+#                    two of three 256-channel ones with the bfloat16 fit; 2 fit)
 # A teacher and its students in one call: `source .whl/install-on-gpu.sh && export WHEELS_INSTALLED=1 || exit 1;
 # bash benchmarks/gpu_call.sh teacher 4.5; TEACHER=/tmp/run/$(cat /tmp/run/LATEST) STUDENT_JOBS="s0 --seed 0; s1
 # --seed 1" bash benchmarks/gpu_call.sh students 235` (about 9 minutes).
