@@ -23,7 +23,7 @@ from common import configio
 from student import buffer as buffer_lib
 from student.checkpoint import upgrade_run
 from student.config import StudentRun
-from student.dagger import FitState, RolloutState, fit_in_bfloat16
+from student.dagger import FitState, RolloutState
 
 # Fields a resumed run may change besides its directory and the buffer-size limit. The run may be extended,
 # except under the linear beta schedule, whose slope the iteration count sets.
@@ -125,19 +125,19 @@ def read_meta(cfg: StudentRun, run_dir: pathlib.Path) -> dict[str, Any]:
     return meta
 
 
-def fit_dtype_note(cfg: StudentRun, meta: dict[str, Any], backend: str) -> str | None:
-    """What to tell the user when `dagger.fit_dtype auto` resolves here (JAX backend `backend`) to another dtype
-    than the saved run's fits used (metrics.csv row 0's fit/bfloat16): its later fits compute in the new one (the
-    two make students alike: benchmarks/RESULTS.md). None when nothing changes, or the saved run predates that
-    record."""
+def fit_dtype_note(meta: dict[str, Any], fit_bfloat16: bool, backend: str) -> str | None:
+    """What to tell the user when this run's fits (`fit_bfloat16`: DaggerFns.fit_bfloat16, `dagger.fit_dtype auto`
+    resolved on JAX backend `backend`) compute in another dtype than the saved run's did (metrics.csv row 0's
+    fit/bfloat16; only `auto` can differ, check_config holds an explicit dtype): its later fits compute in the new
+    one (the two make students alike: benchmarks/RESULTS.md). None when nothing changes, or the saved run predates
+    that record."""
     saved = meta["rows"][0].get("fit/bfloat16") if meta["rows"] else None
-    here = fit_in_bfloat16(cfg.dagger.fit_dtype, backend)
-    if saved is None or bool(saved) == here:
+    if saved is None or bool(saved) == fit_bfloat16:
         return None
     name = {True: "bfloat16", False: "float32"}
     return (
-        f"--resume: dagger.fit_dtype auto is {name[here]} on this {backend} backend; the run's fits so far were "
-        f"{name[bool(saved)]}, its next ones will be {name[here]}"
+        f"--resume: dagger.fit_dtype auto is {name[fit_bfloat16]} on this {backend} backend; the run's fits so far "
+        f"were {name[bool(saved)]}, its next ones will be {name[fit_bfloat16]}"
     )
 
 

@@ -241,13 +241,13 @@ def run(cfg: StudentRun) -> dict[str, Any]:
         io.require_new_run(pathlib.Path(cfg.run_dir), ("resume.json", "iterate_*"))
     run_dir = io.make_run_dir(cfg.run_dir)
     meta = resume.read_meta(cfg, run_dir) if cfg.resume else None  # (before anything compiles)
-    if meta is not None and (note := resume.fit_dtype_note(cfg, meta, jax.default_backend())):
-        print(note)
     sharding.initialize(cfg.distributed)
     devices, writer = sharding.device_count(cfg.devices, cfg.num_envs), sharding.is_writer()
     env = envs.Go1Env(rollout_env_config(teacher.run.env, d))
     mesh = sharding.make_mesh(devices) if devices > 1 else None
     fns = make_dagger(env, teacher, cfg, lambda tree, n: sharding.constrain(mesh, tree, n))
+    if meta is not None and (note := resume.fit_dtype_note(meta, fns.fit_bfloat16, jax.default_backend())):
+        print(note)
     progs = make_programs(fns, cfg, env, mesh)
 
     key = jax.random.PRNGKey(cfg.seed)

@@ -6,7 +6,7 @@ import pathlib
 
 import pytest
 
-from student import resume
+from student import dagger, resume
 from student.config import DaggerConfig, StudentRun
 
 
@@ -49,9 +49,10 @@ def test_a_state_saved_before_the_disagreement_field_still_restores() -> None:
 def test_resuming_on_another_backend_says_when_auto_changes_the_fit_dtype() -> None:
     """dagger.fit_dtype auto is bfloat16 on a GPU and float32 on a CPU: a run moved between them is told."""
     gpu_run = {"rows": [{"iteration": 0, "fit/bfloat16": 1.0}]}
-    note = resume.fit_dtype_note(StudentRun(), gpu_run, "cpu")
+    on_cpu = dagger.fit_in_bfloat16(StudentRun().dagger.fit_dtype, "cpu")  # (auto, as make_dagger resolves it)
+    note = resume.fit_dtype_note(gpu_run, on_cpu, "cpu")
     assert note is not None and "fits so far were bfloat16, its next ones will be float32" in note
-    assert resume.fit_dtype_note(StudentRun(), gpu_run, "gpu") is None  # the same resolution: nothing to say
-    assert resume.fit_dtype_note(StudentRun(), {"rows": [{"iteration": 0}]}, "cpu") is None  # before the record
-    explicit = StudentRun(dagger=DaggerConfig(fit_dtype="bfloat16"))
-    assert resume.fit_dtype_note(explicit, gpu_run, "cpu") is None
+    assert resume.fit_dtype_note(gpu_run, True, "gpu") is None  # the same resolution: nothing to say
+    assert resume.fit_dtype_note({"rows": [{"iteration": 0}]}, on_cpu, "cpu") is None  # before the record
+    explicit = dagger.fit_in_bfloat16(DaggerConfig(fit_dtype="bfloat16").fit_dtype, "cpu")
+    assert resume.fit_dtype_note(gpu_run, explicit, "cpu") is None
