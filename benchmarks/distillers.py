@@ -226,6 +226,9 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
         "wall_s": wall,
         "iterations": cfg.dagger.iterations,
         "collect_samples_per_s": steady_rate(cfg.num_envs * cfg.dagger.rollout_length, collect_s),
+        # where the wall-clock went: the run's own clock (from inside student_train.run) and its compiling
+        "run_clock_s": float(summary["wall_clock_s"]),
+        "compile_s": float(rows[0].get("time/compile_s") or math.nan),
     }
     # the run's clock starts inside student_train.run: snapshots get the few seconds before it, as `wall` has them
     snapshots = ours_snapshots(rows, args.snapshot_every, name, wall - float(summary["wall_clock_s"]))
