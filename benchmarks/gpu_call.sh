@@ -34,8 +34,9 @@
 #                    reported numbers come from the 2-core machine of benchmarks/RESULTS.md)
 #   student ITERS    DAgger (MODE=bc: behaviour cloning) for ITERS iterations from the teacher carried in
 #                    .carry/teacher (or TEACHER; at most STUDENT_SECONDS, default 300), bringing back one file,
-#                    $OUT/$NAME.tar (NAME default: student): best/ (else the newest iterate), final/, summary.json
-#                    and metrics.csv (one file per run: a call brings back at most 8 files);
+#                    $OUT/$NAME.tar (NAME default: student): best/ (a run cut short: unfinished_iterate_<j>/, its
+#                    newest), final/, summary.json and metrics.csv (one file per run: a call brings back at most 8
+#                    files);
 #                    STUDENT_FLAGS are extra `train.py student` flags (e.g. --dagger.num-epochs 8)
 #   students SECS    several such DAgger runs side by side on the one card, within SECS seconds: STUDENT_JOBS holds
 #                    one "NAME FLAGS..." per ';'-separated entry (e.g. "aux --network.aux-targets foot_contact;
@@ -243,8 +244,12 @@ if [ "$mode" = student ]; then
     --dagger.mode "${MODE:-dagger}" \
     --save-buffer-mb 0 ${STUDENT_FLAGS:-} 2>&1 | tr '\r' '\n' | grep -v "Failed to import" | tee -a "$log"
   echo "process wall-clock (python start to exit, incl. imports and the regret matrix): $(python3 -c "print(round($(date +%s.%N) - $t_start, 1))") s" | tee -a "$log"
-  [ -d $srun/best ] || cp -r "$(ls -d $srun/iterate_* | tail -1)" $srun/best
-  (cd $srun && tar cf "$OUT/${NAME:-student}.tar" best $(ls -d final summary.json metrics.csv 2>/dev/null))
+  if [ ! -d $srun/best ]; then  # cut short by STUDENT_SECONDS: no pick was made, so its newest iterate, named as such
+    newest=$(ls -d $srun/iterate_* 2>/dev/null | tail -1)
+    [ -n "$newest" ] && cp -r "$newest" "$srun/unfinished_$(basename "$newest")"
+    echo "${NAME:-student}: did not finish; brought back: $(cd $srun && ls -d unfinished_* 2>/dev/null || echo nothing)" | tee -a "$log"
+  fi
+  (cd $srun && tar cf "$OUT/${NAME:-student}.tar" $(ls -d best unfinished_* final summary.json metrics.csv 2>/dev/null))
   tar tvf "$OUT/${NAME:-student}.tar" | tee -a "$log"
   exit 0
 fi
