@@ -231,7 +231,7 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
         "compile_s": float(rows[0].get("time/compile_s") or math.nan),
     }
     # the run's clock starts inside student_train.run: snapshots get the few seconds before it, as `wall` has them
-    snapshots = ours_snapshots(rows, args.snapshot_every, name, wall - float(summary["wall_clock_s"]))
+    snapshots = ours_snapshots(rows, args.snapshot_every, name, wall - row["run_clock_s"])
     for snap in snapshots:
         shutil.copytree(checkpoint.iterate_dir(run_dir, snap["iterate"]), out / snap["name"], dirs_exist_ok=True)
     return {**row, "snapshots": snapshots} if snapshots else row
