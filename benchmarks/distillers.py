@@ -202,6 +202,9 @@ def ours_config(system: str, teacher_dir: str, args, run_dir: pathlib.Path):
                       seed=args.seed)  # fmt: skip
 
 
+STAGES = ("time/collect_s", "time/fit_s", "time/eval_s")  # an iteration's timed stages in our metrics.csv
+
+
 def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) -> dict:
     import shutil
 
@@ -220,7 +223,8 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
         shutil.copytree(run_dir / "final", out / last_iterate_name(name), dirs_exist_ok=True)
     with open(run_dir / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    collect_s = [float(r["time/collect_s"]) for r in rows if r.get("time/collect_s")]
+    timed = [r for r in rows if r.get("wall_clock_s")]  # (row 0, before the first iteration, holds compile_s only)
+    collect_s = [float(r["time/collect_s"]) for r in timed]
     row = {
         "env_steps": float(summary["env_steps"]),
         "wall_s": wall,
@@ -229,7 +233,13 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
         # where the wall-clock went: the run's own clock (from inside student_train.run) and its compiling
         "run_clock_s": float(summary["wall_clock_s"]),
         "compile_s": float(rows[0].get("time/compile_s") or math.nan),
+        # the collect+fit+eval seconds of the iterations after the first (whose stages hold most of the compiling):
+        # the run clock less these and the first row's wall_clock_s is what saving the iterates took
+        "later_iterations_s": sum(float(r[k]) for r in timed[1:] for k in STAGES),
+        "first_iteration_s": float(timed[0]["wall_clock_s"]) if timed else math.nan,
     }
+    (out / "metrics").mkdir(exist_ok=True)
+    shutil.copyfile(run_dir / "metrics.csv", out / "metrics" / f"{name}.csv")  # (the per-iteration times)
     # the run's clock starts inside student_train.run: snapshots get the few seconds before it, as `wall` has them
     snapshots = ours_snapshots(rows, args.snapshot_every, name, wall - row["run_clock_s"])
     for snap in snapshots:

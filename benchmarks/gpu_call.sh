@@ -199,10 +199,13 @@ if [ "$mode" = distillers ]; then
   python3 -c "import json, pathlib, sys; d = pathlib.Path(sys.argv[1]); rows = {}
 for f in sorted(d.glob('j*/distillers.json'), key=lambda f: int(f.parent.name[1:])): rows.update(json.loads(f.read_text()))
 (d / 'distillers.json').write_text(json.dumps(rows, indent=1))" $d
-  for j in $d/j*/; do mv $(ls -d "$j"rsl_* "$j"brax_bc* "$j"ours_* 2>/dev/null) $d/ 2>/dev/null; done
+  for j in $d/j*/; do
+    mv $(ls -d "$j"rsl_* "$j"brax_bc* "$j"ours_* 2>/dev/null) $d/ 2>/dev/null
+    [ -d "$j"metrics ] && mkdir -p $d/metrics && mv "$j"metrics/* $d/metrics/  # (our rows' metrics.csv)
+  done
   students=$(ls -d $d/rsl_* $d/brax_bc* $d/ours_* 2>/dev/null)
   [ -n "$students" ] && host_eval $d/eval $students  # (EVAL: as in finetune mode below)
-  pack distillers $d $(cd $d && ls -d distillers.json eval/suite.json rsl_* brax_bc* ours_* 2>/dev/null)
+  pack distillers $d $(cd $d && ls -d distillers.json eval/suite.json metrics rsl_* brax_bc* ours_* 2>/dev/null)
   for t in "$OUT"/distillers*.tar; do tar tvf "$t"; done | tee -a "$log"
   exit 0
 fi
