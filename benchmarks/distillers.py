@@ -223,20 +223,14 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
         shutil.copytree(run_dir / "final", out / last_iterate_name(name), dirs_exist_ok=True)
     with open(run_dir / "metrics.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    timed = [r for r in rows if r.get("wall_clock_s")]  # (row 0, before the first iteration, holds compile_s only)
-    collect_s = [float(r["time/collect_s"]) for r in timed]
+    collect_s = [float(r["time/collect_s"]) for r in rows if r.get("wall_clock_s")]
     row = {
         "env_steps": float(summary["env_steps"]),
         "wall_s": wall,
         "iterations": cfg.dagger.iterations,
         "collect_samples_per_s": steady_rate(cfg.num_envs * cfg.dagger.rollout_length, collect_s),
-        # where the wall-clock went: the run's own clock (from inside student_train.run) and its compiling
         "run_clock_s": float(summary["wall_clock_s"]),
-        "compile_s": float(rows[0].get("time/compile_s") or math.nan),
-        # the collect+fit+eval seconds of the iterations after the first (whose stages hold most of the compiling):
-        # the run clock less these and the first row's wall_clock_s is what saving the iterates took
-        "later_iterations_s": sum(float(r[k]) for r in timed[1:] for k in STAGES),
-        "first_iteration_s": float(timed[0]["wall_clock_s"]) if timed else math.nan,
+        **where_the_time_went(rows),
     }
     (out / "metrics").mkdir(exist_ok=True)
     shutil.copyfile(run_dir / "metrics.csv", out / "metrics" / f"{name}.csv")  # (the per-iteration times)
@@ -245,6 +239,19 @@ def run_ours(system: str, teacher_dir: str, args, out: pathlib.Path, name: str) 
     for snap in snapshots:
         shutil.copytree(checkpoint.iterate_dir(run_dir, snap["iterate"]), out / snap["name"], dirs_exist_ok=True)
     return {**row, "snapshots": snapshots} if snapshots else row
+
+
+def where_the_time_went(rows: list[dict]) -> dict[str, float]:
+    """From our run's metrics.csv rows: its compiling (row 0, written before the first iteration, holds it), the
+    first iteration's wall-clock from the run's start (with most of the compiling) and the collect+fit+eval seconds
+    of the later iterations. The run's clock less the last two is what the iterations spent between their stages
+    (saving iterates)."""
+    timed = [r for r in rows if r.get("wall_clock_s")]
+    return {
+        "compile_s": float(rows[0].get("time/compile_s") or math.nan) if rows else math.nan,
+        "first_iteration_s": float(timed[0]["wall_clock_s"]) if timed else math.nan,
+        "later_iterations_s": sum(float(r[k]) for r in timed[1:] for k in STAGES),
+    }
 
 
 def ours_snapshots(rows: list[dict], every: int, name: str, offset_s: float) -> list[dict]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import pathlib
 import sys
 
@@ -139,3 +140,12 @@ def test_our_snapshots_are_the_raw_iterates_on_the_runs_clock() -> None:
         ("ours_dagger_s1_at4", 5, 400.0, 43.0),
     ]
     assert distillers.ours_snapshots(rows, 0, "x", 0.0) == []
+
+
+def test_our_rows_split_the_run_clock_into_compiling_the_first_iteration_and_the_rest() -> None:
+    stages = {"time/collect_s": "1.0", "time/fit_s": "2.0", "time/eval_s": "0.5"}
+    rows = [{"iteration": "0", "wall_clock_s": "", "time/compile_s": "60.0"}]
+    rows += [{"iteration": f"{i}.0", "wall_clock_s": str(70.0 + 4.0 * i), **stages} for i in range(1, 4)]
+    split = distillers.where_the_time_went(rows)
+    assert split == {"compile_s": 60.0, "first_iteration_s": 74.0, "later_iterations_s": 7.0}  # 2 later x 3.5 s
+    assert math.isnan(distillers.where_the_time_went([])["compile_s"])  # no rows: nothing to split, no error
